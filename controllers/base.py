@@ -1,0 +1,60 @@
+"""The controller protocol: what the harness needs from any controller, ours or a user's."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from controllers.task import Task
+
+
+class SolveStatus(enum.Enum):
+    SOLVED = "solved"
+    FAILED = "failed"  # the solver did not return an optimal point; a fallback acted
+
+
+@dataclass(frozen=True)
+class SolveInfo:
+    """What one optimisation at one control step did.
+
+    Attributes:
+      status: SOLVED, or FAILED when the controller applied its fallback action.
+      solve_time: wall time of the solve in seconds.
+      detail: the solver's own status string, for the failure message.
+    """
+
+    status: SolveStatus
+    solve_time: float
+    detail: str = ""
+
+
+@dataclass(frozen=True, eq=False)
+class Prediction:
+    """What a predictive controller expects from the current step on.
+
+    Attributes:
+      states: (N + 1, 4) predicted states, states[0] the measured state.
+      controls: (N, 2) planned controls, controls[0] the one applied.
+    """
+
+    states: np.ndarray
+    controls: np.ndarray
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """reset once per episode, act once per control step.
+
+    Optional attributes the harness reads when present (None otherwise):
+      prediction: Prediction of the last act, for recordings.
+      last_solve: SolveInfo of the last act, for timing and failure counts.
+    """
+
+    def reset(self, task: Task) -> None: ...
+
+    def act(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Control (2,) to hold from time t, given the measured state x (4,)."""
+        ...

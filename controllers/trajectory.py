@@ -1,0 +1,131 @@
+"""The seed's "LQR" (section 2): one convex program over the whole horizon, and its
+open-loop execution as a controller."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import cvxpy as cp
+import numpy as np
+
+from controllers.task import Task
+
+
+class TrajectoryError(RuntimeError):
+    """The trajectory program has no optimal solution; `status` is CVXPY's status string."""
+
+    def __init__(self, status: str, message: str):
+        super().__init__(message)
+        self.status = status
+
+
+def weight_root(W: np.ndarray) -> np.ndarray:
+    """L with L @ L.T == W for a symmetric PSD W (eigen-decomposition, so singular W is fine).
+
+    Costs are written sum_squares(x @ L) rather than quad_form(x, W): it is DPP with Parameters
+    and never asks CVXPY to check W for definiteness at solve time.
+    """
+    eigenvalues, eigenvectors = np.linalg.eigh(W)
+    return eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """An optimal trajectory of eq. (8).
+
+    Attributes:
+      states: (K + 2, 4), x_0 = x_start .. x_{K+1} = x_goal.
+      controls: (K + 1, 2), u_0 .. u_K.
+      objective: value of eq. (8) at the optimum.
+      status: CVXPY's status, always "optimal" (anything else raises TrajectoryError).
+      solve_time: wall time of problem.solve, canonicalisation included, in seconds.
+      dt: the control interval the plan was made for.
+    """
+
+    states: np.ndarray
+    controls: np.ndarray
+    objective: float
+    status: str
+    solve_time: float
+    dt: float
+
+
+def plan_trajectory(task: Task) -> Plan:
+    """Solve the seed's trajectory program for `task` with Clarabel.
+
+    minimise  sum_{k=0}^{K} (x_k - g)' Q (x_k - g) + u_k' R u_k + (x_{K+1} - g)' Q_T (x_{K+1} - g)
+    s.t.      x_0 = x_start, x_{K+1} = g, x_{k+1} = A_d x_k + B_d u_k, ||u_k||_2 <= a_max
+
+    The stage cost is taken about the goal g so that a non-zero goal means what it says; for
+    the seed's g = 0 it is eq. (8) exactly.
+
+    Raises:
+      TrajectoryError: infeasible (e.g. a_max too small to reach the goal in K steps) or the
+        solver failed; the message names the status.
+    """
+    A_d, B_d = task.discrete_model()
+    K = task.K
+    X = cp.Variable((K + 2, 4), name="x")
+    U = cp.Variable((K + 1, 2), name="u")
+    goal = task.x_goal
+    objective = (
+        cp.sum_squares((X[: K + 1] - goal) @ weight_root(task.Q))
+        + cp.sum_squares(U @ weight_root(task.R))
+        + cp.sum_squares((X[K + 1] - goal) @ weight_root(task.Q_terminal))
+    )
+    constraints = [
+        X[0] == task.x_start,
+        X[K + 1] == goal,
+        X[1:] == X[:-1] @ A_d.T + U @ B_d.T,
+        cp.norm(U, 2, axis=1) <= task.a_max,
+    ]
+    problem = cp.Problem(cp.Minimize(objective), constraints)
+    started = time.perf_counter()
+    try:
+        # The SCIPY backend is what CVXPY falls back to for sliced matrix variables anyway;
+        # naming it keeps the fallback warning out of every run.
+        problem.solve(solver=cp.CLARABEL, canon_backend=cp.SCIPY_CANON_BACKEND)
+    except cp.SolverError as error:
+        raise TrajectoryError("solver_error", f"trajectory solve failed: {error}") from None
+    solve_time = time.perf_counter() - started
+    if problem.status != cp.OPTIMAL:
+        hint = (" (a_max too small, or K too short, to reach x_goal from x_start)"
+                if problem.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) else "")
+        raise TrajectoryError(problem.status,
+                              f"trajectory program status {problem.status!r}{hint}")
+    return Plan(states=_frozen(X.value), controls=_frozen(U.value),
+                objective=float(problem.value), status=problem.status,
+                solve_time=solve_time, dt=task.dt)
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array = np.array(array, dtype=float)
+    array.flags.writeable = False
+    return array
+
+
+class OpenLoop:
+    """Executes a Plan blind: u(t) = controls[k] for t in [k dt, (k+1) dt), zero after u_K.
+
+    Zero after the plan ends because the plan ends at the goal at rest; in wind it drifts, which
+    is the point of the seed's Fig. 2.
+    """
+
+    prediction = None
+    last_solve = None
+
+    def __init__(self, plan: Plan):
+        self.plan = plan
+
+    def reset(self, task: Task) -> None:
+        if self.plan.dt != task.dt or len(self.plan.controls) != task.K + 1:
+            raise ValueError(f"plan made for dt={self.plan.dt}, K={len(self.plan.controls) - 1}"
+                             f" does not fit task dt={task.dt}, K={task.K}")
+
+    def act(self, t: float, x: np.ndarray) -> np.ndarray:
+        # The half-step guard keeps float time from landing just below a step boundary.
+        k = int(np.floor(t / self.plan.dt + 1e-6))
+        if k < len(self.plan.controls):
+            return self.plan.controls[k]
+        return np.zeros(2)

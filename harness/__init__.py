@@ -1,0 +1,1 @@
+"""Runs the free-flyer's controllers against plants (MuJoCo physics and the ideal model)."""

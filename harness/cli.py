@@ -1,0 +1,190 @@
+"""python -m harness: list, show, run and compare scenarios.
+
+Errors in what the user typed are one line on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from controllers.trajectory import TrajectoryError
+from harness import scenarios
+from harness.experiment import Run, run_scenario
+from harness.files import check_writable, write_text
+from harness.metrics import report
+from harness.runner import ControllerError
+
+PROG = "python -m harness"
+
+
+class UsageError(Exception):
+    """Bad input from the command line: printed as one line, exit code 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse prints usage plus a line; we want one line
+        raise UsageError(f"{message} (see {self.prog} --help)")
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog=PROG, description="Physics-backed validation of the free-flyer's "
+                     "trajectory optimiser and MPC.")
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    commands.add_parser("list", help="list the scenarios")
+
+    def scenario_options(p, *, several=False):
+        if several:
+            p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
+        else:
+            p.add_argument("scenario", metavar="SCENARIO")
+        p.add_argument("--sim", choices=scenarios.PLANTS, help="plant (default: the scenario's)")
+        p.add_argument("--controller", metavar="NAME|MODULE:FACTORY",
+                       help="controller: a built-in name or your own factory by import path")
+        p.add_argument("--set", dest="overrides", action="append", default=[],
+                       metavar="KEY=VALUE", help="override a config key, e.g. task.a_max=3 "
+                       "(repeatable; `show` lists the keys)")
+
+    show = commands.add_parser("show", help="print a scenario's resolved configuration")
+    scenario_options(show)
+
+    run = commands.add_parser("run", help="run one scenario and print a summary")
+    scenario_options(run)
+    run.add_argument("--seed", type=int, default=0, help="wind seed (default 0)")
+    run.add_argument("--json", metavar="PATH", help="write the result as JSON")
+
+    compare = commands.add_parser("compare", help="run scenarios on the same wind seed and "
+                                  "print them side by side")
+    scenario_options(compare, several=True)
+    compare.add_argument("--seed", type=int, default=0, help="wind seed (default 0)")
+    return parser
+
+
+def _resolve(name: str, args) -> scenarios.Scenario:
+    scenario = scenarios.with_overrides(scenarios.get(name), args.overrides)
+    if args.sim:
+        scenario = scenarios.with_overrides(scenario, [f"sim.plant={args.sim}"])
+    if args.controller:
+        scenario = scenarios.with_overrides(scenario, [f"controller={args.controller}"])
+    return scenario
+
+
+def _cmd_list(args) -> int:
+    width = max(map(len, scenarios.names()))
+    for name in scenarios.names():
+        print(f"{name:<{width}}  {scenarios.get(name).description}")
+    return 0
+
+
+def _cmd_show(args) -> int:
+    scenario = _resolve(args.scenario, args)
+    print(json.dumps(scenario.to_dict(), indent=2))
+    print(f"# settable with --set: {', '.join(scenarios.settable_keys(scenario))}")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    scenario = _resolve(args.scenario, args)
+    if args.json:
+        check_writable(args.json)
+    result = run_scenario(scenario, seed=args.seed)
+    data = report(result)
+    print(_summary_text(result, data))
+    if args.json:
+        write_text(args.json, json.dumps(data, indent=2) + "\n")
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _cmd_compare(args) -> int:
+    runs = [run_scenario(_resolve(name, args), seed=args.seed) for name in args.scenarios]
+    print(_comparison_table(runs, [report(r) for r in runs]))
+    return 0
+
+
+def _vector(values) -> str:
+    return "[" + ", ".join(f"{v:+.3f}" for v in values) + "]"
+
+
+def _ms(value) -> str:
+    return "-" if value is None else f"{value:.2f} ms"
+
+
+def _summary_text(result: Run, data: dict) -> str:
+    scenario, episode = result.scenario, result.episode
+    sim = scenario.sim
+    physics = (f"{sim.integrator.upper()} at {1 / sim.timestep:g} Hz" if sim.plant == "mujoco"
+               else f"exact ZOH, sampled at {1 / sim.timestep:g} Hz")
+    duration = episode.physics_times[-1]
+    violation = ("none" if data["bound_violation_steps"] == 0 else
+                 f"{data['bound_violation_steps']} physics steps over, by up to "
+                 f"{data['control_bound_violation']:.3g}")
+    rows = [
+        ("plan", f"{data['plan']['status']}, objective {data['plan']['objective']:.2f}, "
+                 f"{data['plan']['solve_ms']:.1f} ms"),
+        ("final state", f"{_vector(data['final_state'])}  (goal "
+                        f"{_vector(scenario.task.x_goal)})"),
+        ("final position error", f"{data['final_position_error']:.4g} m"),
+        ("final state error", f"{data['final_state_error']:.4g}"),
+        ("max ||u||", f"{data['max_control_norm']:.4f} (a_max {scenario.task.a_max:g}); "
+                      f"bound violations: {violation}"),
+        ("realised cost", f"{data['realised_cost']:.2f} (eq. 8 on the executed path)"),
+        ("solve time per step", "no per-step solve" if data["solve_ms"]["median"] is None else
+         f"median {_ms(data['solve_ms']['median'])}, p95 {_ms(data['solve_ms']['p95'])}, "
+         f"max {_ms(data['solve_ms']['max'])}"),
+        ("model residual", f"max {data['model_residual']['max']:.3g}, "
+                           f"rms {data['model_residual']['rms']:.3g} (plant minus ZOH model, "
+                           f"per step)"),
+    ]
+    width = max(len(r[0]) for r in rows)
+    head = (f"{scenario.name}: {scenario.controller} on {sim.plant} ({physics}), seed "
+            f"{result.seed}, {data['steps']} control steps, {duration:.1f} s")
+    return "\n".join([head] + [f"  {k:<{width}}  {v}" for k, v in rows])
+
+
+def _comparison_table(runs: list[Run], reports: list[dict]) -> str:
+    rows = [
+        ("controller", lambda r: r["controller"]),
+        ("plant", lambda r: r["sim"]),
+        ("final position error [m]", lambda r: f"{r['final_position_error']:.4g}"),
+        ("final state error", lambda r: f"{r['final_state_error']:.4g}"),
+        ("max ||u||", lambda r: f"{r['max_control_norm']:.4f}"),
+        ("bound violations", lambda r: str(r["bound_violation_steps"])),
+        ("realised cost", lambda r: f"{r['realised_cost']:.1f}"),
+        ("median solve [ms]", lambda r: _ms(r["solve_ms"]["median"]).removesuffix(" ms")),
+        ("model residual max", lambda r: f"{r['model_residual']['max']:.3g}"),
+    ]
+    header = [f"seed {runs[0].seed}"] + [r.scenario.name for r in runs]
+    table = [header] + [[label] + [fn(r) for r in reports] for label, fn in rows]
+    widths = [max(len(row[c]) for row in table) for c in range(len(header))]
+    lines = ["  ".join(cell.ljust(w) if c == 0 else cell.rjust(w)
+                       for c, (cell, w) in enumerate(zip(row, widths, strict=True)))
+             for row in table]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+COMMANDS = {"list": _cmd_list, "show": _cmd_show, "run": _cmd_run, "compare": _cmd_compare}
+
+
+def main(argv: list[str] | None = None) -> int:
+    np.set_printoptions(precision=4, suppress=True)
+    try:
+        args = _parser().parse_args(argv)
+        return COMMANDS[args.command](args)
+    except (UsageError, ValueError, FileNotFoundError) as error:
+        print(f"{PROG}: error: {error}", file=sys.stderr)
+        return 2
+    except TrajectoryError as error:
+        print(f"{PROG}: error: {error}", file=sys.stderr)
+        return 2
+    except ControllerError as error:
+        print(f"{PROG}: controller error: {error}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; no result file was written", file=sys.stderr)
+        return 130

@@ -1,0 +1,80 @@
+"""Scenario (config) -> Task, Controller, Plant, Wind(seed) -> Episode: one run, end to end."""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from controllers.base import Controller
+from controllers.trajectory import OpenLoop, Plan, plan_trajectory
+from harness.plants import Plant
+from harness.plants.analytic import AnalyticPlant
+from harness.runner import Episode, run_episode
+from harness.scenarios import Scenario, SimConfig
+from harness.wind import GaussianWind
+
+
+@dataclass(frozen=True, eq=False)
+class Run:
+    """A scenario run with one wind seed.
+
+    Attributes:
+      scenario: the resolved config.
+      seed: the wind seed.
+      plan: the trajectory optimiser's plan for the task (the reference path in every view).
+      episode: the run on scenario.sim.plant.
+    """
+
+    scenario: Scenario
+    seed: int
+    plan: Plan
+    episode: Episode
+
+
+def build_plant(sim: SimConfig, dt: float) -> Plant:
+    if sim.plant == "analytic":
+        return AnalyticPlant(dt=dt, timestep=sim.timestep)
+    raise ValueError(f"sim.plant {sim.plant!r} is not available")
+
+
+def controller_factory(scenario: Scenario, plan: Plan) -> Callable[[], Controller]:
+    """A function returning a fresh controller instance (a twin run needs two)."""
+    name = scenario.controller
+    if name == "open-loop":
+        return lambda: OpenLoop(plan)
+    return load_factory(name)
+
+
+def load_factory(spec: str) -> Callable[[], Controller]:
+    """`package.module:factory` -> the factory, checked to make something with reset and act."""
+    module_name, _, attribute = spec.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as error:
+        raise ValueError(f"controller {spec!r}: cannot import {module_name!r} ({error})") from None
+    factory = getattr(module, attribute, None)
+    if not callable(factory):
+        raise ValueError(f"controller {spec!r}: {module_name} has no callable {attribute!r}")
+
+    def make() -> Controller:
+        controller = factory()
+        missing = [m for m in ("reset", "act") if not callable(getattr(controller, m, None))]
+        if missing:
+            raise ValueError(f"controller {spec!r}: factory returned {type(controller).__name__}"
+                             f" without {' and '.join(missing)}(); see controllers.Controller")
+        return controller
+
+    return make
+
+
+def run_scenario(scenario: Scenario, *, seed: int = 0) -> Run:
+    """Plan, build the controller and plant, draw the wind for `seed`, run one episode."""
+    task = scenario.task
+    plan = plan_trajectory(task)
+    make_controller = controller_factory(scenario, plan)
+    plant = build_plant(scenario.sim, task.dt)
+    disturbances = GaussianWind(task.wind_covariance, seed).draws(scenario.n_intervals)
+    episode = run_episode(make_controller(), plant, task, disturbances,
+                          replan_every=scenario.replan_every)
+    return Run(scenario=scenario, seed=seed, plan=plan, episode=episode)

@@ -1,0 +1,77 @@
+"""What an episode scored: named numbers, computed from the Episode's arrays alone."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controllers.task import Task
+from harness.runner import Episode
+
+# A control counts as over the bound beyond this relative margin: solvers return points on the
+# cone boundary to ~1e-9 relative, which is not a violation an actuator would notice.
+BOUND_RTOL = 1e-7
+
+
+def realised_cost(episode: Episode, task: Task) -> float:
+    """Eq. (8) on the executed trajectory, on the dt grid: sum over intervals of the stage cost
+    at x_k, u_k (u_k the control at the start of interval k) plus the terminal cost at the end."""
+    x = episode.interval_states - task.x_goal
+    u = episode.interval_controls
+    stage = np.einsum("ki,ij,kj->", x[:-1], task.Q, x[:-1]) + np.einsum("ki,ij,kj->", u, task.R, u)
+    return float(stage + x[-1] @ task.Q_terminal @ x[-1])
+
+
+def control_norms(episode: Episode) -> np.ndarray:
+    """(p,) ||u|| at every physics step."""
+    return np.linalg.norm(episode.physics_controls, axis=1)
+
+
+def summary(episode: Episode, task: Task) -> dict:
+    """The named metrics of one episode, JSON-ready."""
+    final = episode.physics_states[-1]
+    norms = control_norms(episode)
+    max_norm = float(norms.max())
+    solve_ms = episode.solve_times[np.isfinite(episode.solve_times)] * 1e3
+    residual = np.linalg.norm(episode.model_residual, axis=1)
+    return {
+        "final_state": final.tolist(),
+        "final_position_error": float(np.linalg.norm(final[:2] - task.x_goal[:2])),
+        "final_state_error": float(np.linalg.norm(final - task.x_goal)),
+        "max_control_norm": max_norm,
+        "control_bound_violation": max(0.0, max_norm - task.a_max),
+        "bound_violation_steps": int(np.count_nonzero(norms > task.a_max * (1 + BOUND_RTOL))),
+        "realised_cost": realised_cost(episode, task),
+        "solve_ms": _stats(solve_ms),
+        "solver_failures": int(episode.solver_failed.sum()),
+        "model_residual": {"max": float(residual.max()),
+                           "rms": float(np.sqrt(np.mean(residual**2)))},
+        "steps": len(episode.times),
+        "physics_steps": len(episode.physics_controls),
+    }
+
+
+def _stats(values: np.ndarray) -> dict:
+    if len(values) == 0:
+        return {"median": None, "p95": None, "max": None}
+    return {"median": float(np.median(values)), "p95": float(np.percentile(values, 95)),
+            "max": float(values.max())}
+
+
+def report(run) -> dict:
+    """The JSON of one run (`run --json`). Later issues add keys; none is ever renamed.
+
+    Args:
+      run: a harness.experiment.Run.
+    """
+    scenario = run.scenario
+    plan = run.plan
+    return {
+        "scenario": scenario.name,
+        "sim": scenario.sim.plant,
+        "seed": run.seed,
+        "controller": scenario.controller,
+        "config": scenario.to_dict(),
+        "plan": {"objective": plan.objective, "status": plan.status,
+                 "solve_ms": plan.solve_time * 1e3},
+        **summary(run.episode, scenario.task),
+    }

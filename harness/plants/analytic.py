@@ -1,0 +1,85 @@
+"""The ideal model: exact ZOH propagation of the double integrator with the seed's wind."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from controllers.model import double_integrator, zoh
+
+
+def steps_per_interval(dt: float, timestep: float) -> int:
+    """dt / timestep as an int; a dt that is not an integer multiple of the timestep raises."""
+    ratio = dt / timestep
+    n = int(round(ratio))
+    # 1e-9 relative: float division of decimal times (0.1 / 0.001) is off by ~1e-16 only.
+    if n < 1 or abs(ratio - n) > 1e-9 * max(ratio, 1.0):
+        raise ValueError(f"dt={dt} must be an integer multiple of the physics timestep "
+                         f"{timestep} (ratio {ratio:.6g})")
+    return n
+
+
+class ZOHPropagator:
+    """States at every physics step of an exact ZOH hold, with the kick at interval ends.
+
+    x(t0 + j h) = A_h^j x + (sum_{i<j} A_h^i) B_h u for j = 1..n, with (A_h, B_h) = zoh(A, B, h):
+    the analytic curve the physics-rate states of a perfect integrator lie on.
+    """
+
+    def __init__(self, timestep: float, dt: float):
+        self.timestep = float(timestep)
+        self.steps_per_interval = steps_per_interval(dt, timestep)
+        self._A_h, self._B_h = zoh(*double_integrator(), self.timestep)
+
+    @lru_cache(maxsize=8)  # noqa: B019 (a handful of hold lengths per propagator, freed with it)
+    def _powers(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        phi = np.empty((n, 4, 4))
+        gamma = np.empty((n, 4, 2))
+        a, b = np.eye(4), np.zeros((4, 2))
+        for j in range(n):
+            b = self._A_h @ b + self._B_h
+            a = self._A_h @ a
+            phi[j], gamma[j] = a, b
+        return phi, gamma
+
+    def propagate(self, x: np.ndarray, u: np.ndarray, w: np.ndarray, n_steps: int,
+                  ends_interval: bool) -> np.ndarray:
+        """(n_steps, 4) states after each of n_steps physics steps from x holding u.
+
+        The kick w is added to the last state when the hold ends the control interval, which
+        is the seed's x_{k+1} = A_d x_k + B_d u_k + w_k.
+        """
+        phi, gamma = self._powers(n_steps)
+        states = phi @ x + gamma @ u
+        if ends_interval:
+            states[-1] += w
+        return states
+
+
+class AnalyticPlant:
+    """The ideal ZOH model as a plant: the reference that physics is held to."""
+
+    def __init__(self, *, dt: float, timestep: float):
+        self._model = ZOHPropagator(timestep, dt)
+        self.timestep = self._model.timestep
+        self.steps_per_interval = self._model.steps_per_interval
+        self._x = np.zeros(4)
+        self._phase = 0  # physics steps taken in the current control interval
+
+    def reset(self, x0: np.ndarray) -> None:
+        self._x = np.array(x0, dtype=float)
+        self._phase = 0
+
+    def advance(self, u: np.ndarray, w: np.ndarray, n_steps: int) -> np.ndarray:
+        if self._phase + n_steps > self.steps_per_interval:
+            raise ValueError(f"a hold of {n_steps} steps from step {self._phase} crosses the "
+                             f"control interval of {self.steps_per_interval} steps")
+        ends = self._phase + n_steps == self.steps_per_interval
+        states = self._model.propagate(self._x, np.asarray(u, dtype=float), w, n_steps, ends)
+        self._phase = (self._phase + n_steps) % self.steps_per_interval
+        self._x = states[-1].copy()
+        return states
+
+    def state(self) -> np.ndarray:
+        return self._x.copy()

@@ -1,0 +1,80 @@
+import dataclasses
+
+import numpy as np
+import pytest
+
+from controllers.trajectory import OpenLoop
+from harness.plants.analytic import AnalyticPlant, steps_per_interval
+from harness.runner import ControllerError, run_episode
+from harness.wind import GaussianWind
+
+
+def run_open_loop(task, plan, w, timestep=0.001):
+    plant = AnalyticPlant(dt=task.dt, timestep=timestep)
+    return run_episode(OpenLoop(plan), plant, task, w)
+
+
+def test_without_wind_the_plan_ends_at_the_goal(task, plan):
+    episode = run_open_loop(task, plan, np.zeros((task.K + 1, 4)))
+    assert np.abs(episode.physics_states[-1] - task.x_goal).max() <= 1e-6
+    # The physics-rate samples of the ideal model pass through the plan at every interval.
+    np.testing.assert_allclose(episode.interval_states, plan.states, atol=1e-9)
+    np.testing.assert_array_equal(episode.model_residual, 0)
+
+
+def test_episode_shapes(task, plan):
+    episode = run_open_loop(task, plan, np.zeros((task.K + 1, 4)))
+    n, p = task.K + 1, (task.K + 1) * 100
+    assert episode.states.shape == (n + 1, 4) and episode.controls.shape == (n, 2)
+    assert episode.physics_states.shape == (p + 1, 4)
+    assert episode.physics_controls.shape == (p, 2)
+    assert episode.physics_times[-1] == pytest.approx(5.1)
+
+
+def test_in_the_seeds_wind_the_plan_drifts_far_away(task, plan):
+    """Seed Fig. 2, over 100 seeds. Open loop and linear, the drift is exactly
+    p_end = sum_j (n - 1 - j) dt w_j[v]: a kick at the end of interval j moves the robot for
+    the n - 1 - j intervals left. Per axis its sd is sqrt(0.1 dt^2 sum m^2) = 6.55 m, so the
+    final distance is Rayleigh(6.55): P(< 1 m) = 1.2 %."""
+    n = task.K + 1
+    errors = []
+    for seed in range(100):
+        w = GaussianWind(task.wind_covariance, seed).draws(n)
+        final = run_open_loop(task, plan, w).physics_states[-1]
+        lever = (n - 1 - np.arange(n)) * task.dt
+        np.testing.assert_allclose(final[:2], lever @ w[:, 2:], atol=1e-9)
+        errors.append(np.linalg.norm(final[:2]))
+    # Binomial(100, 0.012): 10 or more seeds under 1 m has probability < 1e-6.
+    assert np.count_nonzero(np.array(errors) < 1.0) < 10
+    assert np.median(errors) > 3.0  # the Rayleigh median is 7.7 m
+
+
+def test_timestep_must_divide_dt():
+    assert steps_per_interval(0.1, 0.001) == 100
+    with pytest.raises(ValueError, match="integer multiple"):
+        steps_per_interval(0.1, 0.003)
+
+
+class _Bad:
+    def __init__(self, output):
+        self.output = output
+
+    def reset(self, task):
+        pass
+
+    def act(self, t, x):
+        return self.output
+
+
+@pytest.mark.parametrize("output", [[1.0], [np.nan, 0.0], "ab", None])
+def test_a_controller_returning_garbage_is_named(task, output):
+    plant = AnalyticPlant(dt=task.dt, timestep=0.01)
+    with pytest.raises(ControllerError, match="expected"):
+        run_episode(_Bad(output), plant, task, np.zeros((3, 4)))
+
+
+def test_replan_every_must_divide_the_interval(task, plan):
+    plant = AnalyticPlant(dt=task.dt, timestep=0.001)
+    with pytest.raises(ValueError, match="replan_every"):
+        run_episode(OpenLoop(plan), plant, dataclasses.replace(task), np.zeros((2, 4)),
+                    replan_every=30)

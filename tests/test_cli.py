@@ -1,0 +1,85 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from harness.cli import main
+
+
+def run_cli(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_list_names_the_seed_scenarios(capsys):
+    code, out, _ = run_cli(capsys, "list")
+    assert code == 0 and "lqr-nominal" in out and "lqr-wind" in out
+
+
+def test_show_prints_the_resolved_config_with_overrides(capsys):
+    code, out, _ = run_cli(capsys, "show", "lqr-wind", "--set", "task.a_max=3", "--sim",
+                           "analytic")
+    config = json.loads(out[: out.index("# settable")])
+    assert code == 0
+    assert config["task"]["a_max"] == 3.0 and config["sim"]["plant"] == "analytic"
+
+
+def test_run_writes_the_json_with_the_documented_keys(capsys, tmp_path):
+    path = tmp_path / "out.json"
+    code, out, _ = run_cli(capsys, "run", "lqr-nominal", "--sim", "analytic", "--json",
+                           str(path))
+    assert code == 0 and "final position error" in out
+    data = json.loads(path.read_text())
+    for key in ("scenario", "sim", "seed", "controller", "config", "plan", "final_state",
+                "final_position_error", "final_state_error", "max_control_norm",
+                "control_bound_violation", "realised_cost", "solve_ms", "steps"):
+        assert key in data
+    assert set(data["plan"]) == {"objective", "status", "solve_ms"}
+    assert set(data["solve_ms"]) == {"median", "p95", "max"}
+    assert data["final_position_error"] <= 1e-6
+    # Eq. (8) on the executed nominal path is the plan's own objective (same trajectory).
+    assert data["realised_cost"] == pytest.approx(data["plan"]["objective"], rel=1e-6)
+    assert list(tmp_path.iterdir()) == [path]  # no temporary file left beside it
+
+
+def test_a_users_controller_runs_by_import_path(capsys, tmp_path):
+    path = tmp_path / "brake.json"
+    code, _, err = run_cli(capsys, "run", "lqr-wind", "--sim", "analytic", "--controller",
+                           "user_controllers:make_brake", "--json", str(path))
+    assert code == 0, err
+    data = json.loads(path.read_text())
+    assert data["controller"] == "user_controllers:make_brake"
+    assert data["max_control_norm"] <= 2.0 + 1e-12
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "nope"], "unknown scenario 'nope'; known: lqr-nominal"),
+    (["run", "lqr-wind", "--set", "task.foo=1"], "unknown key 'task.foo'; settable: task.x_start"),
+    (["run", "lqr-wind", "--set", "task.a_max=abc"], "task.a_max: expected a number"),
+    (["run", "lqr-wind", "--set", "task.K=2.5"], "task.K: expected an integer"),
+    (["run", "lqr-wind", "--set", "task.a_max=-1"], "a_max must be a finite number > 0"),
+    (["run", "lqr-wind", "--set", "task.x_start=[1,2]"], "x_start must have shape (4,)"),
+    (["run", "lqr-wind", "--set", "sim.plant=gazebo"], "sim.plant must be one of mujoco"),
+    (["run", "lqr-wind", "--set", "nokey"], "--set expects KEY=VALUE"),
+    (["run", "lqr-wind", "--sim", "analytic", "--set", "task.a_max=0.05"], "infeasible"),
+    (["run", "lqr-wind", "--controller", "nosuchmodule:make"], "cannot import 'nosuchmodule'"),
+    (["run", "lqr-wind", "--sim", "analytic", "--controller", "user_controllers:make_nothing"],
+     "without reset and act"),
+    (["run", "lqr-wind", "--json", "/nonexistent-dir/x.json"], "does not exist"),
+    (["run", "lqr-wind", "--seed", "x"], "invalid int value"),
+    (["frobnicate"], "invalid choice"),
+])
+def test_bad_input_is_one_line_and_exit_2(capsys, argv, message):
+    code, out, err = run_cli(capsys, *argv)
+    assert code == 2
+    assert message in err
+    assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_module_entry_point_has_no_traceback():
+    result = subprocess.run([sys.executable, "-m", "harness", "run", "nope"],
+                            capture_output=True, text=True)
+    assert result.returncode == 2
+    assert result.stderr.startswith("python -m harness: error: unknown scenario")

@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: run test lint clean
+.PHONY: run test lint bench-physics clean
 
 # The stamp re-installs when pyproject.toml changes.
 $(VENV)/.installed: pyproject.toml
@@ -20,6 +20,9 @@ lint: $(VENV)/.installed
 
 test: lint
 	$(PY) -m pytest
+
+bench-physics: $(VENV)/.installed
+	$(PY) benchmarks/physics.py
 
 clean:
 	rm -rf $(VENV) *.egg-info .pytest_cache .ruff_cache

@@ -13,9 +13,11 @@ import numpy as np
 
 from controllers.trajectory import TrajectoryError
 from harness import scenarios
+from harness.conformance import DEFAULT_TOLERANCE, check_model
 from harness.experiment import Run, run_scenario
 from harness.files import check_writable, write_text
 from harness.metrics import report
+from harness.plants.mujoco import MujocoPlant
 from harness.runner import ControllerError
 
 PROG = "python -m harness"
@@ -56,11 +58,24 @@ def _parser() -> argparse.ArgumentParser:
     scenario_options(run)
     run.add_argument("--seed", type=int, default=0, help="wind seed (default 0)")
     run.add_argument("--json", metavar="PATH", help="write the result as JSON")
+    run.add_argument("--twin", action="store_true", help="also run the analytic model on the "
+                     "same wind and controller, and report the MuJoCo-minus-analytic difference")
 
     compare = commands.add_parser("compare", help="run scenarios on the same wind seed and "
                                   "print them side by side")
     scenario_options(compare, several=True)
     compare.add_argument("--seed", type=int, default=0, help="wind seed (default 0)")
+
+    check = commands.add_parser("check-model", help="is an MJCF plant the planning model? "
+                                "Linearise one control interval and compare with (A_d, B_d)")
+    check.add_argument("mjcf", nargs="?", metavar="MJCF",
+                       help="model file (default: the scenario's, models/point_mass.xml)")
+    check.add_argument("--scenario", default="lqr-nominal",
+                       help="config to take dt, timestep, integrator and mass from")
+    check.add_argument("--set", dest="overrides", action="append", default=[],
+                       metavar="KEY=VALUE", help="override a config key, e.g. sim.integrator=euler")
+    check.add_argument("--tol", type=float, default=DEFAULT_TOLERANCE,
+                       help=f"largest entry difference accepted (default {DEFAULT_TOLERANCE:g})")
     return parser
 
 
@@ -91,7 +106,7 @@ def _cmd_run(args) -> int:
     scenario = _resolve(args.scenario, args)
     if args.json:
         check_writable(args.json)
-    result = run_scenario(scenario, seed=args.seed)
+    result = run_scenario(scenario, seed=args.seed, twin=args.twin)
     data = report(result)
     print(_summary_text(result, data))
     if args.json:
@@ -104,6 +119,25 @@ def _cmd_compare(args) -> int:
     runs = [run_scenario(_resolve(name, args), seed=args.seed) for name in args.scenarios]
     print(_comparison_table(runs, [report(r) for r in runs]))
     return 0
+
+
+def _cmd_check_model(args) -> int:
+    scenario = scenarios.with_overrides(scenarios.get(args.scenario), args.overrides)
+    if args.mjcf:
+        scenario = scenarios.with_overrides(scenario, [f"sim.model={args.mjcf}"])
+    sim, task = scenario.sim, scenario.task
+    plant = MujocoPlant(sim.model_path, dt=task.dt, timestep=sim.timestep,
+                        integrator=sim.integrator, mass=sim.mass)
+    result = check_model(plant, task, tolerance=args.tol)
+    print(f"{sim.model_path}: {sim.integrator.upper()}, timestep {sim.timestep:g} s, "
+          f"{plant.steps_per_interval} physics steps per dt = {task.dt:g} s, mass {sim.mass:g} kg")
+    print(f"  max |A_plant - A_d| = {result.A_error:.3g}")
+    print(f"  max |B_plant - B_d| = {result.B_error:.3g}")
+    for name, plant_value, model_value in result.worst_entries():
+        print(f"  largest in {name[0]}: {name} plant {plant_value:.9g}, model {model_value:.9g}")
+    verdict = "PASS: the plant is" if result.passed else "FAIL: the plant is not"
+    print(f"{verdict} the planning model to {result.tolerance:g}")
+    return 0 if result.passed else 1
 
 
 def _vector(values) -> str:
@@ -123,6 +157,7 @@ def _summary_text(result: Run, data: dict) -> str:
     violation = ("none" if data["bound_violation_steps"] == 0 else
                  f"{data['bound_violation_steps']} physics steps over, by up to "
                  f"{data['control_bound_violation']:.3g}")
+    twin = data.get("twin")
     rows = [
         ("plan", f"{data['plan']['status']}, objective {data['plan']['objective']:.2f}, "
                  f"{data['plan']['solve_ms']:.1f} ms"),
@@ -140,6 +175,10 @@ def _summary_text(result: Run, data: dict) -> str:
                            f"rms {data['model_residual']['rms']:.3g} (plant minus ZOH model, "
                            f"per step)"),
     ]
+    if twin:
+        rows.append(("twin (MuJoCo - analytic)",
+                     f"max {twin['max_state_difference']:.3g}, final "
+                     f"{twin['final_state_difference']:.3g} (state difference norm)"))
     width = max(len(r[0]) for r in rows)
     head = (f"{scenario.name}: {scenario.controller} on {sim.plant} ({physics}), seed "
             f"{result.seed}, {data['steps']} control steps, {duration:.1f} s")
@@ -168,7 +207,8 @@ def _comparison_table(runs: list[Run], reports: list[dict]) -> str:
     return "\n".join(lines)
 
 
-COMMANDS = {"list": _cmd_list, "show": _cmd_show, "run": _cmd_run, "compare": _cmd_compare}
+COMMANDS = {"list": _cmd_list, "show": _cmd_show, "run": _cmd_run, "compare": _cmd_compare,
+            "check-model": _cmd_check_model}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+import numpy as np
 
 from controllers.base import Controller
 from controllers.trajectory import OpenLoop, Plan, plan_trajectory
@@ -24,18 +26,36 @@ class Run:
       seed: the wind seed.
       plan: the trajectory optimiser's plan for the task (the reference path in every view).
       episode: the run on scenario.sim.plant.
+      twin: with `twin=True`, the same controller (a fresh instance) and wind on the analytic
+        plant, closing its own loop; None otherwise.
     """
 
     scenario: Scenario
     seed: int
     plan: Plan
     episode: Episode
+    twin: Episode | None = None
+
+    @property
+    def twin_difference(self) -> np.ndarray | None:
+        """(n + 1, 4) MuJoCo minus analytic state at every controller call, or None.
+
+        Compared at control steps, where both are defined the same way: inside an interval the
+        analytic model has not yet received the kick it adds at the interval's end.
+        """
+        if self.twin is None:
+            return None
+        return self.episode.states - self.twin.states
 
 
 def build_plant(sim: SimConfig, dt: float) -> Plant:
     if sim.plant == "analytic":
         return AnalyticPlant(dt=dt, timestep=sim.timestep)
-    raise ValueError(f"sim.plant {sim.plant!r} is not available")
+    # Imported here so that analytic-only use never loads MuJoCo.
+    from harness.plants.mujoco import MujocoPlant
+
+    return MujocoPlant(sim.model_path, dt=dt, timestep=sim.timestep, integrator=sim.integrator,
+                       mass=sim.mass)
 
 
 def controller_factory(scenario: Scenario, plan: Plan) -> Callable[[], Controller]:
@@ -68,13 +88,24 @@ def load_factory(spec: str) -> Callable[[], Controller]:
     return make
 
 
-def run_scenario(scenario: Scenario, *, seed: int = 0) -> Run:
-    """Plan, build the controller and plant, draw the wind for `seed`, run one episode."""
+def run_scenario(scenario: Scenario, *, seed: int = 0, twin: bool = False) -> Run:
+    """Plan, build the controller and plant, draw the wind for `seed`, run one episode.
+
+    With twin=True the analytic plant runs beside the MuJoCo one: a fresh controller from the
+    same factory, the very same wind draws.
+    """
     task = scenario.task
+    if twin and scenario.sim.plant != "mujoco":
+        raise ValueError("--twin runs the analytic model beside MuJoCo; it needs --sim mujoco")
+    plant = build_plant(scenario.sim, task.dt)  # first: a bad MJCF fails before any solve
     plan = plan_trajectory(task)
     make_controller = controller_factory(scenario, plan)
-    plant = build_plant(scenario.sim, task.dt)
     disturbances = GaussianWind(task.wind_covariance, seed).draws(scenario.n_intervals)
     episode = run_episode(make_controller(), plant, task, disturbances,
                           replan_every=scenario.replan_every)
-    return Run(scenario=scenario, seed=seed, plan=plan, episode=episode)
+    twin_episode = None
+    if twin:
+        analytic = build_plant(replace(scenario.sim, plant="analytic"), task.dt)
+        twin_episode = run_episode(make_controller(), analytic, task, disturbances,
+                                   replan_every=scenario.replan_every)
+    return Run(scenario=scenario, seed=seed, plan=plan, episode=episode, twin=twin_episode)

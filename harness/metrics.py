@@ -65,6 +65,11 @@ def report(run) -> dict:
     """
     scenario = run.scenario
     plan = run.plan
+    extra = {}
+    if run.twin is not None:
+        gap = np.linalg.norm(run.twin_difference, axis=1)
+        extra["twin"] = {"max_state_difference": float(gap.max()),
+                         "final_state_difference": float(gap[-1])}
     return {
         "scenario": scenario.name,
         "sim": scenario.sim.plant,
@@ -74,4 +79,5 @@ def report(run) -> dict:
         "plan": {"objective": plan.objective, "status": plan.status,
                  "solve_ms": plan.solve_time * 1e3},
         **summary(run.episode, scenario.task),
+        **extra,
     }

@@ -120,7 +120,7 @@ def run_episode(controller: Controller, plant: Plant, task: Task, disturbances: 
             predictions.append(getattr(controller, "prediction", None))
             held = plant.advance(u, w, replan_every)
             physics_states[1 + i * replan_every: 1 + (i + 1) * replan_every] = held
-            residual[i] = held[-1] - ideal.propagate(x, u, w, replan_every, j == holds - 1)[-1]
+            residual[i] = held[-1] - ideal.final(x, u, w, replan_every, j == holds - 1)
             states[i], controls[i] = x, u
     states[-1] = plant.state()
     return Episode(

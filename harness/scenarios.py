@@ -36,7 +36,7 @@ class SimConfig:
         wind force = mass * w / dt); the model's own mass may differ (plant mismatch).
     """
 
-    plant: str = "analytic"
+    plant: str = "mujoco"
     model: str = "point_mass.xml"
     integrator: str = "rk4"
     timestep: float = 0.001

@@ -5,12 +5,17 @@ import pytest
 
 from controllers.trajectory import OpenLoop
 from harness.plants.analytic import AnalyticPlant, steps_per_interval
+from harness.plants.mujoco import MujocoPlant
 from harness.runner import ControllerError, run_episode
+from harness.scenarios import MODELS_DIR
 from harness.wind import GaussianWind
 
 
-def run_open_loop(task, plan, w, timestep=0.001):
-    plant = AnalyticPlant(dt=task.dt, timestep=timestep)
+def run_open_loop(task, plan, w, timestep=0.001, plant="analytic"):
+    if plant == "analytic":
+        plant = AnalyticPlant(dt=task.dt, timestep=timestep)
+    else:
+        plant = MujocoPlant(MODELS_DIR / "point_mass.xml", dt=task.dt, timestep=timestep)
     return run_episode(OpenLoop(plan), plant, task, w)
 
 
@@ -31,17 +36,20 @@ def test_episode_shapes(task, plan):
     assert episode.physics_times[-1] == pytest.approx(5.1)
 
 
-def test_in_the_seeds_wind_the_plan_drifts_far_away(task, plan):
+@pytest.mark.parametrize("plant", ["analytic", "mujoco"])
+def test_in_the_seeds_wind_the_plan_drifts_far_away(task, plan, plant):
     """Seed Fig. 2, over 100 seeds. Open loop and linear, the drift is exactly
     p_end = sum_j (n - 1 - j) dt w_j[v]: a kick at the end of interval j moves the robot for
     the n - 1 - j intervals left. Per axis its sd is sqrt(0.1 dt^2 sum m^2) = 6.55 m, so the
-    final distance is Rayleigh(6.55): P(< 1 m) = 1.2 %."""
+    final distance is Rayleigh(6.55): P(< 1 m) = 1.2 %. MuJoCo's constant wind force moves the
+    robot dt / 2 further per kick: lever n - 1/2 - j."""
+    shift = 0.5 if plant == "mujoco" else 0.0
     n = task.K + 1
     errors = []
     for seed in range(100):
         w = GaussianWind(task.wind_covariance, seed).draws(n)
-        final = run_open_loop(task, plan, w).physics_states[-1]
-        lever = (n - 1 - np.arange(n)) * task.dt
+        final = run_open_loop(task, plan, w, plant=plant).physics_states[-1]
+        lever = (n - 1 + shift - np.arange(n)) * task.dt
         np.testing.assert_allclose(final[:2], lever @ w[:, 2:], atol=1e-9)
         errors.append(np.linalg.norm(final[:2]))
     # Binomial(100, 0.012): 10 or more seeds under 1 m has probability < 1e-6.

@@ -83,3 +83,25 @@ def test_module_entry_point_has_no_traceback():
                             capture_output=True, text=True)
     assert result.returncode == 2
     assert result.stderr.startswith("python -m harness: error: unknown scenario")
+
+
+def test_physics_rate_bound_check_catches_a_controller_over_a_max(capsys, tmp_path):
+    path = tmp_path / "greedy.json"
+    code, out, _ = run_cli(capsys, "run", "lqr-wind", "--controller",
+                           "user_controllers:make_greedy", "--json", str(path))
+    data = json.loads(path.read_text())
+    assert code == 0
+    assert data["control_bound_violation"] == pytest.approx(0.25 * 2.0, rel=1e-9)
+    assert data["bound_violation_steps"] == data["physics_steps"] == 5100
+    assert "5100 physics steps over" in out
+
+
+def test_run_defaults_to_mujoco_and_twin_reports_the_difference(capsys, tmp_path):
+    path = tmp_path / "twin.json"
+    code, out, _ = run_cli(capsys, "run", "lqr-nominal", "--twin", "--json", str(path))
+    data = json.loads(path.read_text())
+    assert code == 0 and data["sim"] == "mujoco"
+    # No wind and RK4: physics is the model, to rounding.
+    assert data["twin"]["max_state_difference"] <= 1e-8
+    assert data["model_residual"]["max"] <= 1e-8
+    assert data["final_position_error"] <= 1e-6

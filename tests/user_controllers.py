@@ -21,3 +21,18 @@ def make_brake():
 
 def make_nothing():
     return object()
+
+
+class Greedy:
+    """Pushes at 1.25 a_max toward the goal: breaks the norm bound on purpose."""
+
+    def reset(self, task):
+        self.a_max, self.goal = task.a_max, task.x_goal
+
+    def act(self, t, x):
+        direction = self.goal[:2] - x[:2]
+        return 1.25 * self.a_max * direction / max(np.linalg.norm(direction), 1e-9)
+
+
+def make_greedy():
+    return Greedy()

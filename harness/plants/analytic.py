@@ -56,6 +56,13 @@ class ZOHPropagator:
             states[-1] += w
         return states
 
+    def final(self, x: np.ndarray, u: np.ndarray, w: np.ndarray, n_steps: int,
+              ends_interval: bool) -> np.ndarray:
+        """(4,) the last state of `propagate`, without the ones before it."""
+        phi, gamma = self._powers(n_steps)
+        end = phi[-1] @ x + gamma[-1] @ u
+        return end + w if ends_interval else end
+
 
 class AnalyticPlant:
     """The ideal ZOH model as a plant: the reference that physics is held to."""

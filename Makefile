@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: run test lint bench-physics clean
+.PHONY: run test lint bench-physics bench-mpc clean
 
 # The stamp re-installs when pyproject.toml changes.
 $(VENV)/.installed: pyproject.toml
@@ -13,7 +13,7 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 run: $(VENV)/.installed
-	$(PY) -m harness compare lqr-nominal lqr-wind
+	$(PY) -m harness compare lqr-nominal lqr-wind mpc-wind
 
 lint: $(VENV)/.installed
 	$(PY) -m ruff check .
@@ -23,6 +23,9 @@ test: lint
 
 bench-physics: $(VENV)/.installed
 	$(PY) benchmarks/physics.py
+
+bench-mpc: $(VENV)/.installed
+	$(PY) benchmarks/mpc.py
 
 clean:
 	rm -rf $(VENV) *.egg-info .pytest_cache .ruff_cache

@@ -10,6 +10,7 @@ import json
 import sys
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from controllers.trajectory import TrajectoryError
 from harness import scenarios
@@ -58,6 +59,8 @@ def _parser() -> argparse.ArgumentParser:
     scenario_options(run)
     run.add_argument("--seed", type=int, default=0, help="wind seed (default 0)")
     run.add_argument("--json", metavar="PATH", help="write the result as JSON")
+    run.add_argument("--strict", action="store_true", help="exit 1 if any solver failed "
+                     "(the fallback acted) during the episode")
     run.add_argument("--twin", action="store_true", help="also run the analytic model on the "
                      "same wind and controller, and report the MuJoCo-minus-analytic difference")
 
@@ -112,6 +115,9 @@ def _cmd_run(args) -> int:
     if args.json:
         write_text(args.json, json.dumps(data, indent=2) + "\n")
         print(f"wrote {args.json}")
+    if args.strict and data["solver_failures"]:
+        print(f"{PROG}: --strict: {data['solver_failures']} solver failures", file=sys.stderr)
+        return 1
     return 0
 
 
@@ -170,7 +176,7 @@ def _summary_text(result: Run, data: dict) -> str:
         ("realised cost", f"{data['realised_cost']:.2f} (eq. 8 on the executed path)"),
         ("solve time per step", "no per-step solve" if data["solve_ms"]["median"] is None else
          f"median {_ms(data['solve_ms']['median'])}, p95 {_ms(data['solve_ms']['p95'])}, "
-         f"max {_ms(data['solve_ms']['max'])}"),
+         f"max {_ms(data['solve_ms']['max'])}; solver failures {data['solver_failures']}"),
         ("model residual", f"max {data['model_residual']['max']:.3g}, "
                            f"rms {data['model_residual']['rms']:.3g} (plant minus ZOH model, "
                            f"per step)"),
@@ -195,6 +201,7 @@ def _comparison_table(runs: list[Run], reports: list[dict]) -> str:
         ("bound violations", lambda r: str(r["bound_violation_steps"])),
         ("realised cost", lambda r: f"{r['realised_cost']:.1f}"),
         ("median solve [ms]", lambda r: _ms(r["solve_ms"]["median"]).removesuffix(" ms")),
+        ("solver failures", lambda r: str(r["solver_failures"])),
         ("model residual max", lambda r: f"{r['model_residual']['max']:.3g}"),
     ]
     header = [f"seed {runs[0].seed}"] + [r.scenario.name for r in runs]
@@ -215,7 +222,10 @@ def main(argv: list[str] | None = None) -> int:
     np.set_printoptions(precision=4, suppress=True)
     try:
         args = _parser().parse_args(argv)
-        return COMMANDS[args.command](args)
+        # OpenBLAS threads on 20 x 20 MPC matrices spin the other core and double the solve
+        # time (measured 300 vs 174 us); a run is one thread, campaigns add processes.
+        with threadpool_limits(limits=1, user_api="blas"):
+            return COMMANDS[args.command](args)
     except (UsageError, ValueError, FileNotFoundError) as error:
         print(f"{PROG}: error: {error}", file=sys.stderr)
         return 2

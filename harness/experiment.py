@@ -9,6 +9,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from controllers.base import Controller
+from controllers.mpc import MPC
 from controllers.trajectory import OpenLoop, Plan, plan_trajectory
 from harness.plants import Plant
 from harness.plants.analytic import AnalyticPlant
@@ -63,6 +64,8 @@ def controller_factory(scenario: Scenario, plan: Plan) -> Callable[[], Controlle
     name = scenario.controller
     if name == "open-loop":
         return lambda: OpenLoop(plan)
+    if name == "mpc":
+        return lambda: MPC(scenario.mpc)
     return load_factory(name)
 
 

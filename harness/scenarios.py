@@ -15,12 +15,13 @@ from typing import Any
 
 import numpy as np
 
+from controllers.mpc import MPCConfig
 from controllers.task import Task
 
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 PLANTS = ("mujoco", "analytic")
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
-BUILTIN_CONTROLLERS = ("open-loop",)
+BUILTIN_CONTROLLERS = ("open-loop", "mpc")
 
 
 @dataclass(frozen=True)
@@ -68,17 +69,21 @@ class Scenario:
     Attributes:
       name, description: shown by `list` and `show`.
       task: the problem (start, goal, bounds, weights, dt, wind covariance).
-      controller: "open-loop" (execute the trajectory plan), or "module:factory" for a
-        user's controller, `factory()` returning an object with reset(task) and act(t, x).
+      controller: "open-loop" (execute the trajectory plan), "mpc" (the seed's MPC, options in
+        `mpc`), or "module:factory" for a user's controller, `factory()` returning an object
+        with reset(task) and act(t, x).
+      mpc: options of the "mpc" controller.
       sim: the plant.
       steps: control intervals to run; None means K + 1, the length of the plan.
-      replan_every: physics steps between controller calls; None means once per dt.
+      replan_every: physics steps between controller calls; None means once per dt. The
+        controller still plans on the dt model; the harness holds its control in between.
     """
 
     name: str
     description: str
     task: Task = field(default_factory=Task)
     controller: str = "open-loop"
+    mpc: MPCConfig = field(default_factory=MPCConfig)
     sim: SimConfig = field(default_factory=SimConfig)
     steps: int | None = None
     replan_every: int | None = None
@@ -125,9 +130,26 @@ def _lqr_wind() -> Scenario:
         description="Seed Fig. 2: the same plan, open loop, in the seed's wind (it drifts away)")
 
 
+def _mpc_wind() -> Scenario:
+    return Scenario(
+        name="mpc-wind",
+        description="Seed Fig. 3: receding-horizon MPC (N = 10) in the seed's wind",
+        controller="mpc")
+
+
+def _mpc_nominal() -> Scenario:
+    return Scenario(
+        name="mpc-nominal",
+        description="The seed's MPC without wind",
+        task=Task(wind_covariance=_NO_WIND),
+        controller="mpc")
+
+
 _REGISTRY = {
     "lqr-nominal": _lqr_nominal,
     "lqr-wind": _lqr_wind,
+    "mpc-wind": _mpc_wind,
+    "mpc-nominal": _mpc_nominal,
 }
 
 

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from threadpoolctl import threadpool_limits
 
 from controllers.task import Task
 from controllers.trajectory import plan_trajectory
@@ -18,3 +19,10 @@ def plan(task):
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261212)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def single_threaded_blas():
+    """As the CLI runs: BLAS threads only spin on these tiny matrices (see harness.cli)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        yield

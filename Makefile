@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: run test lint bench-physics bench-mpc clean
+.PHONY: run test lint bench bench-physics bench-mpc bench-record figures clean
 
 # The stamp re-installs when pyproject.toml changes.
 $(VENV)/.installed: pyproject.toml
@@ -26,6 +26,16 @@ bench-physics: $(VENV)/.installed
 
 bench-mpc: $(VENV)/.installed
 	$(PY) benchmarks/mpc.py
+
+bench-record: $(VENV)/.installed
+	$(PY) benchmarks/record.py
+
+bench: bench-physics bench-mpc bench-record
+
+# The README's pictures of the seed's Figs. 1-3, made by the harness itself.
+figures: $(VENV)/.installed
+	for s in lqr-nominal lqr-wind mpc-wind; do \
+	  $(PY) -m harness run $$s --no-record --png docs/figures > /dev/null || exit 1; done
 
 clean:
 	rm -rf $(VENV) *.egg-info .pytest_cache .ruff_cache

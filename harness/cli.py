@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
+from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
@@ -19,9 +21,12 @@ from harness.experiment import Run, run_scenario
 from harness.files import check_writable, write_text
 from harness.metrics import report
 from harness.plants.mujoco import MujocoPlant
+from harness.plot import figure_path, require_matplotlib, write_figure
+from harness.record import write_recording
 from harness.runner import ControllerError
 
 PROG = "python -m harness"
+RECORDINGS_DIR = "recordings"
 
 
 class UsageError(Exception):
@@ -52,6 +57,14 @@ def _parser() -> argparse.ArgumentParser:
                        metavar="KEY=VALUE", help="override a config key, e.g. task.a_max=3 "
                        "(repeatable; `show` lists the keys)")
 
+    def recording_options(p):
+        where = p.add_mutually_exclusive_group()
+        where.add_argument("--record", metavar="PATH", help="where to write the Rerun "
+                           "recording (default recordings/<scenario>-<sim>-seed<N>.rrd)")
+        where.add_argument("--no-record", action="store_true", help="write no recording")
+        p.add_argument("--spawn", action="store_true", help="also stream to a live Rerun "
+                       "viewer, when one can be started")
+
     show = commands.add_parser("show", help="print a scenario's resolved configuration")
     scenario_options(show)
 
@@ -59,6 +72,9 @@ def _parser() -> argparse.ArgumentParser:
     scenario_options(run)
     run.add_argument("--seed", type=int, default=0, help="wind seed (default 0)")
     run.add_argument("--json", metavar="PATH", help="write the result as JSON")
+    recording_options(run)
+    run.add_argument("--png", metavar="DIR", help="also write the trajectory and control panels "
+                     "as a PNG in DIR (needs matplotlib: pip install -e '.[plot]')")
     run.add_argument("--strict", action="store_true", help="exit 1 if any solver failed "
                      "(the fallback acted) during the episode")
     run.add_argument("--twin", action="store_true", help="also run the analytic model on the "
@@ -68,6 +84,7 @@ def _parser() -> argparse.ArgumentParser:
                                   "print them side by side")
     scenario_options(compare, several=True)
     compare.add_argument("--seed", type=int, default=0, help="wind seed (default 0)")
+    recording_options(compare)
 
     check = commands.add_parser("check-model", help="is an MJCF plant the planning model? "
                                 "Linearise one control interval and compare with (A_d, B_d)")
@@ -105,16 +122,56 @@ def _cmd_show(args) -> int:
     return 0
 
 
+def _recording_target(args, default_name: str) -> Path | None:
+    """The .rrd to write, checked writable now, before any episode runs."""
+    if args.no_record:
+        return None
+    if args.record:
+        return check_writable(args.record)
+    path = Path(RECORDINGS_DIR) / default_name
+    path.parent.mkdir(exist_ok=True)
+    return check_writable(path)
+
+
+def _write_recording(path: Path | None, runs: list[Run], spawn: bool) -> None:
+    if spawn and not _have_display():
+        print("--spawn: no display here to start a viewer on; open the file instead",
+              file=sys.stderr)
+        spawn = False
+    if path is not None:
+        write_recording(path, runs, spawn=spawn)
+        print(f"wrote {path}  (open it with: rerun {path})")
+
+
+def _have_display() -> bool:
+    return sys.platform in ("darwin", "win32") or bool(
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def _cmd_run(args) -> int:
     scenario = _resolve(args.scenario, args)
+    sim, seed = scenario.sim.plant, args.seed
     if args.json:
         check_writable(args.json)
-    result = run_scenario(scenario, seed=args.seed, twin=args.twin)
+    record_path = _recording_target(args, f"{scenario.name}-{sim}-seed{seed}.rrd")
+    if args.png:
+        directory = Path(args.png)
+        try:
+            directory.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise ValueError(f"cannot create --png directory {directory}: {error.strerror}") \
+                from None
+        check_writable(directory / f"{scenario.name}-{sim}-seed{seed}.png")
+        require_matplotlib()  # a missing matplotlib is reported now, not after the run
+    result = run_scenario(scenario, seed=seed, twin=args.twin)
     data = report(result)
     print(_summary_text(result, data))
     if args.json:
         write_text(args.json, json.dumps(data, indent=2) + "\n")
         print(f"wrote {args.json}")
+    _write_recording(record_path, [result], args.spawn)
+    if args.png:
+        print(f"wrote {write_figure(result, figure_path(result, args.png))}")
     if args.strict and data["solver_failures"]:
         print(f"{PROG}: --strict: {data['solver_failures']} solver failures", file=sys.stderr)
         return 1
@@ -122,8 +179,14 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_compare(args) -> int:
-    runs = [run_scenario(_resolve(name, args), seed=args.seed) for name in args.scenarios]
+    if len(set(args.scenarios)) != len(args.scenarios):
+        raise UsageError(f"compare needs distinct scenarios, got {' '.join(args.scenarios)}")
+    resolved = [_resolve(name, args) for name in args.scenarios]
+    record_path = _recording_target(
+        args, f"compare-{'-'.join(args.scenarios)}-seed{args.seed}.rrd")
+    runs = [run_scenario(scenario, seed=args.seed) for scenario in resolved]
     print(_comparison_table(runs, [report(r) for r in runs]))
+    _write_recording(record_path, runs, args.spawn)
     return 0
 
 

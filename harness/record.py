@@ -1,0 +1,247 @@
+"""Rerun recordings of runs: the only module that imports rerun.
+
+Every run is logged to its own explicit RecordingStream (never the global one), whole series
+at a time with send_columns, and saved with a blueprint built here so that the viewer opens on
+the seed's figures: the path, the plan and the MPC's horizon in 2-D; the controls against
+a_max, the wind, the distance to the goal, solve times and the model residual over time.
+
+Timelines: `sim_time` (a duration; physics-rate and control-rate data) and `step` (the
+controller call index; control-rate data only).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.metadata
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from harness.experiment import Run
+from harness.files import atomic_path
+
+APPLICATION_ID = "freeflyer-harness"
+# Arrow lengths in the 2-D view, chosen so that a_max and a typical gust (|w| / dt ~ 4 N) both
+# draw about half a metre: 1 m per unit would hide the path under the arrows.
+CONTROL_ARROW = 0.25  # m per m/s^2
+WIND_ARROW = 0.1  # m per N
+PACKAGES = ("freeflyer-harness", "mujoco", "numpy", "cvxpy", "clarabel", "rerun-sdk")
+
+EXECUTED = [70, 130, 230]
+PLANNED = [150, 150, 150]
+HORIZON = [240, 120, 30]
+CONTROL = [220, 50, 50]
+WIND = [40, 160, 90]
+LIMIT = [230, 230, 230]
+
+
+def default_path(run: Run, directory: str | os.PathLike = "recordings") -> Path:
+    """recordings/<scenario>-<sim>-seed<N>.rrd"""
+    return Path(directory) / f"{run.scenario.name}-{run.scenario.sim.plant}-seed{run.seed}.rrd"
+
+
+@functools.cache  # reading package metadata costs ~7 ms, a third of a recording
+def versions() -> dict[str, str]:
+    found = {}
+    for name in PACKAGES:
+        try:
+            found[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            found[name] = "not installed"
+    return found
+
+
+def _root(run: Run, prefix: str) -> str:
+    """The entity root of a run: "" (the recording's root) or "/<prefix>"."""
+    return f"/{prefix}" if prefix else ""
+
+
+def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> None:
+    """Log one run's arrays under /<prefix> (the root when prefix is empty)."""
+    root = _root(run, prefix)
+    episode, task = run.episode, run.scenario.task
+    sim_time = rr.TimeColumn("sim_time", duration=episode.physics_times)
+    call_time = rr.TimeColumn("sim_time", duration=episode.times)
+    call_step = rr.TimeColumn("step", sequence=np.arange(len(episode.times)))
+    positions = episode.physics_states[:, :2]
+
+    # 2-D world: static references, then the robot at physics rate (its trail is the path).
+    recording.log(f"{root}/world/plan",
+                  rr.LineStrips2D(run.plan.states[None, :, :2], colors=PLANNED, radii=0.015,
+                                  labels="trajectory plan"), static=True)
+    recording.log(f"{root}/world/start", rr.Points2D([task.x_start[:2]], radii=0.08,
+                                                       colors=[60, 60, 60], labels="start"),
+                  static=True)
+    recording.log(f"{root}/world/goal", rr.Points2D([task.x_goal[:2]], radii=0.08,
+                                                      colors=[20, 150, 20], labels="goal"),
+                  static=True)
+    recording.log(f"{root}/world/executed", rr.LineStrips2D(positions[None], colors=EXECUTED + [90],
+                                                              radii=0.01), static=True)
+    recording.send_columns(f"{root}/world/path", indexes=[sim_time],
+                           columns=rr.Points2D.columns(positions=positions))
+    recording.log(f"{root}/world/path", rr.Points2D.from_fields(radii=0.02, colors=EXECUTED),
+                  static=True)
+    robot = episode.states[:-1, :2]
+    recording.send_columns(f"{root}/world/robot", indexes=[call_time, call_step],
+                           columns=rr.Points2D.columns(positions=robot))
+    recording.log(f"{root}/world/robot", rr.Points2D.from_fields(radii=0.1, colors=EXECUTED),
+                  static=True)
+    recording.send_columns(
+        f"{root}/world/control", indexes=[call_time, call_step],
+        columns=rr.Arrows2D.columns(origins=robot, vectors=CONTROL_ARROW * episode.controls))
+    recording.log(f"{root}/world/control", rr.Arrows2D.from_fields(colors=CONTROL, radii=0.02),
+                  static=True)
+    interval_starts = episode.physics_times[:-1:episode.steps_per_interval]
+    wind_force = run.scenario.sim.mass * episode.disturbances[:, 2:] / task.dt
+    recording.send_columns(
+        f"{root}/world/wind", indexes=[rr.TimeColumn("sim_time", duration=interval_starts)],
+        columns=rr.Arrows2D.columns(origins=episode.interval_states[:-1, :2],
+                                    vectors=WIND_ARROW * wind_force))
+    recording.log(f"{root}/world/wind", rr.Arrows2D.from_fields(colors=WIND, radii=0.02),
+                  static=True)
+    predictions = [p for p in episode.predictions if p is not None]
+    if len(predictions) == len(episode.times):
+        recording.send_columns(
+            f"{root}/world/horizon", indexes=[call_time, call_step],
+            # One (calls, N + 1, 2) array: rerun converts it whole, a list strip by strip.
+            columns=rr.LineStrips2D.columns(
+                strips=np.stack([p.states[:, :2] for p in predictions])))
+        recording.log(f"{root}/world/horizon",
+                      rr.LineStrips2D.from_fields(colors=HORIZON, radii=0.02), static=True)
+
+    # Time series. The held controls at physics rate draw the zero-order-hold staircase.
+    controls = episode.physics_controls
+    norms = np.linalg.norm(controls, axis=1)
+    held_times = rr.TimeColumn("sim_time", duration=episode.physics_times[:-1])
+    recording.send_columns(f"{root}/control/u", indexes=[held_times],
+                           columns=rr.Scalars.columns(scalars=np.column_stack(
+                               [controls, norms])))
+    recording.log(f"{root}/control/u", rr.SeriesLines(names=["u_x", "u_y", "||u||"],
+                                                      colors=[[200, 80, 60], [60, 80, 200],
+                                                              [30, 160, 30]]), static=True)
+    limit_times = rr.TimeColumn("sim_time", duration=episode.physics_times[[0, -1]])
+    recording.send_columns(f"{root}/control/a_max", indexes=[limit_times],
+                           columns=rr.Scalars.columns(scalars=[task.a_max, task.a_max]))
+    recording.log(f"{root}/control/a_max", rr.SeriesLines(names="a_max", colors=LIMIT,
+                                                          widths=1.5), static=True)
+    # Constant over each interval: two points per interval draw the staircase exactly.
+    edges = episode.physics_times[::episode.steps_per_interval]
+    recording.send_columns(
+        f"{root}/wind/force",
+        indexes=[rr.TimeColumn("sim_time", duration=np.column_stack(
+            [edges[:-1], edges[1:] - 1e-9]).ravel())],
+        columns=rr.Scalars.columns(scalars=np.repeat(wind_force, 2, axis=0)))
+    recording.log(f"{root}/wind/force", rr.SeriesLines(names=["F_x [N]", "F_y [N]"]),
+                  static=True)
+    distance = np.linalg.norm(positions - task.x_goal[:2], axis=1)
+    recording.send_columns(f"{root}/error/distance_to_goal", indexes=[sim_time],
+                           columns=rr.Scalars.columns(scalars=distance))
+    recording.log(f"{root}/error/distance_to_goal", rr.SeriesLines(names="distance to goal [m]"),
+                  static=True)
+    residual = np.linalg.norm(episode.model_residual, axis=1)
+    recording.send_columns(f"{root}/residual/model", indexes=[call_time, call_step],
+                           columns=rr.Scalars.columns(scalars=residual))
+    recording.log(f"{root}/residual/model",
+                  rr.SeriesLines(names="||plant - ZOH model|| per step"), static=True)
+    if run.twin_difference is not None:
+        recording.send_columns(f"{root}/residual/twin", indexes=[call_time, call_step],
+                               columns=rr.Scalars.columns(scalars=np.linalg.norm(
+                                   run.twin_difference[:-1], axis=1)))
+        recording.log(f"{root}/residual/twin", rr.SeriesLines(names="||MuJoCo - analytic||"),
+                      static=True)
+    solved = np.isfinite(episode.solve_times)
+    if solved.any():
+        recording.send_columns(
+            f"{root}/solve/time_ms",
+            indexes=[rr.TimeColumn("sim_time", duration=episode.times[solved]),
+                     rr.TimeColumn("step", sequence=np.flatnonzero(solved))],
+            columns=rr.Scalars.columns(scalars=episode.solve_times[solved] * 1e3))
+        recording.log(f"{root}/solve/time_ms", rr.SeriesLines(names="solve time [ms]"),
+                      static=True)
+
+
+def _bounds(runs: list[Run]) -> rrb.VisualBounds2D:
+    """One frame for every 2-D view, on everything there is to see, with a margin: compared
+    runs are drawn at the same scale."""
+    points = np.vstack([np.vstack([run.episode.physics_states[:, :2], run.plan.states[:, :2],
+                                   run.scenario.task.x_goal[None, :2]]) for run in runs])
+    low, high = points.min(axis=0), points.max(axis=0)
+    margin = 0.1 * max(high - low) + 0.5
+    return rrb.VisualBounds2D(x_range=[low[0] - margin, high[0] + margin],
+                              y_range=[low[1] - margin, high[1] + margin])
+
+
+def _run_views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bool) -> list:
+    base = _root(run, prefix)
+    title = f"{run.scenario.name} ({run.scenario.controller}, {run.scenario.sim.plant})"
+    shown = "path, plan, MPC horizon" if run.episode.predictions[0] is not None else \
+        "path and plan"
+    # The path entity shows everything up to the time cursor (a trail); the robot, arrows and
+    # the MPC horizon show their latest value, so they move with the cursor.
+    trail = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
+                                 end=rrb.TimeRangeBoundary.cursor_relative())
+    world = rrb.Spatial2DView(
+        name=f"{title}: {shown}", origin=f"{base}/world", visual_bounds=bounds,
+        overrides={f"{base}/world/path": rrb.VisibleTimeRanges([trail])})
+    control = rrb.TimeSeriesView(name=f"{run.scenario.name}: u_x, u_y, ||u|| and a_max",
+                                 origin=f"{base}/control")
+    if compact:
+        return [world, control]
+    return [world, control,
+            rrb.TimeSeriesView(name="wind force [N]", origin=f"{base}/wind"),
+            rrb.TimeSeriesView(name="distance to goal [m]", origin=f"{base}/error"),
+            rrb.TimeSeriesView(name="one-step model residual (and twin difference)",
+                               origin=f"{base}/residual"),
+            rrb.TimeSeriesView(name="solve time [ms]", origin=f"{base}/solve")]
+
+
+def blueprint(runs: list[Run], prefixes: list[str]) -> rrb.Blueprint:
+    bounds = _bounds(runs)
+    if len(runs) == 1:
+        world, control, *series = _run_views(runs[0], prefixes[0], bounds, compact=False)
+        layout = rrb.Horizontal(world, rrb.Vertical(control, *series), column_shares=[3, 2])
+    else:
+        layout = rrb.Horizontal(*[rrb.Vertical(*_run_views(run, prefix, bounds, compact=True),
+                                               row_shares=[3, 2])
+                                  for run, prefix in zip(runs, prefixes, strict=True)])
+    return rrb.Blueprint(layout, rrb.TimePanel(state="collapsed"), collapse_panels=True)
+
+
+def write_recording(path: str | os.PathLike, runs: list[Run], *,
+                    prefixes: list[str] | None = None, spawn: bool = False) -> Path:
+    """Write the runs to `path` (renamed into place only when complete).
+
+    Args:
+      runs: one run, or several for a side-by-side comparison (each under /<prefix>).
+      prefixes: entity roots; default "" for one run, the scenario names for several.
+      spawn: also stream to a live viewer (raises RuntimeError when none can be started).
+    """
+    if prefixes is None:
+        prefixes = [""] if len(runs) == 1 else [run.scenario.name for run in runs]
+    path = Path(path)
+    first = runs[0]
+    recording_id = f"{'+'.join(r.scenario.name for r in runs)}-{first.scenario.sim.plant}" \
+                   f"-seed{first.seed}"
+    stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
+    view = blueprint(runs, prefixes)
+    with atomic_path(path) as tmp:
+        sinks = [rr.FileSink(str(tmp))]
+        if spawn:
+            stream.spawn(connect=False)
+            sinks.append(rr.GrpcSink())
+        stream.set_sinks(*sinks, default_blueprint=view)
+        stream.send_recording_name(recording_id)
+        stream.send_property("harness", rr.AnyValues(
+            scenarios=[r.scenario.name for r in runs], seed=first.seed,
+            controllers=[r.scenario.controller for r in runs],
+            config=json.dumps([r.scenario.to_dict() for r in runs]),
+            versions=json.dumps(versions())))
+        for run, prefix in zip(runs, prefixes, strict=True):
+            stream.set_time("sim_time", duration=0.0)
+            log_run(stream, run, prefix=prefix)
+        stream.disconnect()  # flushes: the file is complete before it is renamed into place
+    return path

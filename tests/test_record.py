@@ -1,0 +1,179 @@
+"""Rerun recordings, read back from the written .rrd files."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rerun.chunk as rrc
+
+from harness import scenarios
+from harness.cli import main
+from harness.experiment import run_scenario
+from harness.record import write_recording
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def read(path):
+    """{entity path: [record batches]} of the recording store, and the reader."""
+    reader = rrc.RrdReader(path)
+    batches = defaultdict(list)
+    for chunk in reader.store().stream().to_chunks():
+        batches[chunk.entity_path].append(chunk)
+    return batches, reader
+
+
+def column(chunks, name):
+    """Concatenated values of a component column over an entity's temporal chunks."""
+    values = []
+    for chunk in chunks:
+        batch = chunk.to_record_batch()
+        if name in batch.schema.names and chunk.timeline_names:
+            values += batch.column(name).to_pylist()
+    return values
+
+
+@pytest.fixture(scope="module")
+def mpc_run():
+    return run_scenario(scenarios.get("mpc-wind"), seed=4, twin=True)
+
+
+@pytest.fixture(scope="module")
+def recording(mpc_run, tmp_path_factory):
+    path = tmp_path_factory.mktemp("rrd") / "mpc.rrd"
+    write_recording(path, [mpc_run])
+    return path
+
+
+def test_entities_and_both_timelines_exist(recording):
+    batches, _ = read(recording)
+    for entity in ("/world/path", "/world/plan", "/world/horizon", "/world/robot",
+                   "/world/start", "/world/goal", "/world/control", "/world/wind",
+                   "/control/u", "/control/a_max", "/wind/force", "/error/distance_to_goal",
+                   "/residual/model", "/residual/twin", "/solve/time_ms"):
+        assert entity in batches, entity
+    timelines = {name for chunks in batches.values() for c in chunks for name in c.timeline_names}
+    assert {"sim_time", "step"} <= timelines
+    # Physics-rate data lives on sim_time only; controller-rate data on both.
+    assert all(c.timeline_names == ["sim_time"] for c in batches["/world/path"] if
+               c.timeline_names)
+    assert any(set(c.timeline_names) == {"sim_time", "step"} for c in batches["/world/horizon"])
+
+
+def test_executed_path_has_one_sample_per_physics_step(recording, mpc_run):
+    batches, _ = read(recording)
+    positions = np.array(column(batches["/world/path"], "Points2D:positions")).reshape(-1, 2)
+    assert len(positions) == len(mpc_run.episode.physics_states) == 5101
+    np.testing.assert_allclose(positions, mpc_run.episode.physics_states[:, :2], rtol=1e-6)
+
+
+def test_logged_control_norm_is_the_episodes_and_the_limit_is_a_max(recording, mpc_run):
+    batches, _ = read(recording)
+    u = np.array(column(batches["/control/u"], "Scalars:scalars"))
+    expected = np.linalg.norm(mpc_run.episode.physics_controls, axis=1)
+    np.testing.assert_array_equal(u[:, 2], expected)
+    limit = np.array(column(batches["/control/a_max"], "Scalars:scalars")).ravel()
+    np.testing.assert_array_equal(limit, mpc_run.scenario.task.a_max)
+
+
+def test_horizon_is_the_mpc_prediction_at_each_step(recording, mpc_run):
+    batches, _ = read(recording)
+    strips = column(batches["/world/horizon"], "LineStrips2D:strips")
+    assert len(strips) == len(mpc_run.episode.times)
+    np.testing.assert_allclose(np.array(strips[7][0]), mpc_run.episode.predictions[7].states[:, :2],
+                               rtol=1e-6)
+
+
+def test_blueprint_and_properties_are_sent(recording):
+    batches, reader = read(recording)
+    assert reader.blueprints(), "no blueprint in the recording"
+    chunks = batches["/__properties/harness"]
+    names = {n for c in chunks for n in c.to_record_batch().schema.names}
+    assert {"scenarios", "seed", "config", "versions"} <= {n.split(":")[-1] for n in names}
+    config = json.loads(chunks[0].to_record_batch().column(
+        [n for n in names if n.endswith("config")][0]).to_pylist()[0][0])
+    assert config[0]["controller"] == "mpc"
+
+
+def test_mpc_wind_recording_is_within_budget(recording):
+    assert recording.stat().st_size <= 5e6
+
+
+def test_compare_recording_has_each_scenarios_root(tmp_path):
+    path = tmp_path / "compare.rrd"
+    runs = [run_scenario(scenarios.get(name), seed=1) for name in ("lqr-wind", "mpc-wind")]
+    write_recording(path, runs)
+    batches, reader = read(path)
+    for name in ("lqr-wind", "mpc-wind"):
+        assert f"/{name}/world/path" in batches and f"/{name}/control/u" in batches
+    assert "/lqr-wind/world/horizon" not in batches  # open loop predicts nothing
+    assert reader.blueprints()
+
+
+def test_a_failed_write_leaves_nothing(tmp_path, mpc_run, monkeypatch):
+    import harness.record as record
+
+    def fail(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(record, "log_run", fail)
+    with pytest.raises(KeyboardInterrupt):
+        write_recording(tmp_path / "x.rrd", [mpc_run])
+    assert list(tmp_path.iterdir()) == []
+
+
+KILLED_WRITER = """
+import sys, time
+import harness.record as record
+from harness import scenarios
+from harness.experiment import run_scenario
+
+original = record.log_run
+def slow(*args, **kwargs):
+    original(*args, **kwargs)
+    print("logging", flush=True)
+    time.sleep(60)
+record.log_run = slow
+run = run_scenario(scenarios.get("lqr-nominal"), seed=0)
+record.write_recording(sys.argv[1], [run])
+"""
+
+
+def test_a_run_killed_mid_write_leaves_no_file_under_the_final_name(tmp_path):
+    target = tmp_path / "killed.rrd"
+    process = subprocess.Popen([sys.executable, "-c", KILLED_WRITER, str(target)], cwd=ROOT,
+                               stdout=subprocess.PIPE, text=True)
+    assert process.stdout.readline().strip() == "logging"  # data is being written now
+    partial = list(tmp_path.glob(".killed.rrd.*.partial"))
+    assert partial and partial[0].stat().st_size > 0
+    os.kill(process.pid, signal.SIGKILL)
+    process.wait(timeout=10)
+    time.sleep(0.1)
+    assert not target.exists()
+
+
+def test_cli_writes_the_default_recording_and_a_png(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "lqr-nominal", "--png", "figures"]) == 0
+    out = capsys.readouterr().out
+    rrd = tmp_path / "recordings" / "lqr-nominal-mujoco-seed0.rrd"
+    assert rrd.exists() and f"rerun {Path('recordings') / rrd.name}" in out
+    png = tmp_path / "figures" / "lqr-nominal-mujoco-seed0.png"
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["run", "lqr-nominal", "--seed", "1", "--no-record"]) == 0
+    assert not (tmp_path / "recordings" / "lqr-nominal-mujoco-seed1.rrd").exists()
+
+
+def test_an_unwritable_recording_path_fails_before_the_episode(tmp_path, capsys, monkeypatch):
+    import harness.cli as cli
+
+    monkeypatch.setattr(cli, "run_scenario", lambda *a, **k: pytest.fail("episode ran"))
+    assert main(["run", "mpc-wind", "--record", str(tmp_path / "no" / "x.rrd")]) == 2
+    assert "does not exist" in capsys.readouterr().err

@@ -55,14 +55,14 @@ def versions() -> dict[str, str]:
     return found
 
 
-def _root(run: Run, prefix: str) -> str:
+def _root(prefix: str) -> str:
     """The entity root of a run: "" (the recording's root) or "/<prefix>"."""
     return f"/{prefix}" if prefix else ""
 
 
 def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> None:
     """Log one run's arrays under /<prefix> (the root when prefix is empty)."""
-    root = _root(run, prefix)
+    root = _root(prefix)
     episode, task = run.episode, run.scenario.task
     sim_time = rr.TimeColumn("sim_time", duration=episode.physics_times)
     call_time = rr.TimeColumn("sim_time", duration=episode.times)
@@ -176,7 +176,7 @@ def _bounds(runs: list[Run]) -> rrb.VisualBounds2D:
 
 
 def _run_views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bool) -> list:
-    base = _root(run, prefix)
+    base = _root(prefix)
     title = f"{run.scenario.name} ({run.scenario.controller}, {run.scenario.sim.plant})"
     shown = "path, plan, MPC horizon" if run.episode.predictions[0] is not None else \
         "path and plan"

@@ -105,3 +105,14 @@ def test_run_defaults_to_mujoco_and_twin_reports_the_difference(capsys, tmp_path
     assert data["twin"]["max_state_difference"] <= 1e-8
     assert data["model_residual"]["max"] <= 1e-8
     assert data["final_position_error"] <= 1e-6
+
+
+def test_strict_turns_solver_failures_into_exit_1(capsys, tmp_path):
+    path = tmp_path / "flaky.json"
+    argv = ["run", "lqr-wind", "--sim", "analytic", "--no-record", "--controller",
+            "user_controllers:make_flaky", "--json", str(path)]
+    assert main(argv) == 0  # without --strict a failure is counted, not fatal
+    assert json.loads(path.read_text())["solver_failures"] == 17  # steps 3, 6, ..., 51
+    capsys.readouterr()
+    assert main(argv + ["--strict"]) == 1
+    assert "17 solver failures" in capsys.readouterr().err

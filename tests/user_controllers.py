@@ -36,3 +36,24 @@ class Greedy:
 
 def make_greedy():
     return Greedy()
+
+
+class Flaky(Brake):
+    """Reports a failed solve on every third step (as a user's optimiser might)."""
+
+    def reset(self, task):
+        super().reset(task)
+        self.calls = 0
+        self.last_solve = None
+
+    def act(self, t, x):
+        from controllers.base import SolveInfo, SolveStatus
+
+        self.calls += 1
+        status = SolveStatus.FAILED if self.calls % 3 == 0 else SolveStatus.SOLVED
+        self.last_solve = SolveInfo(status=status, solve_time=1e-4, detail="flaky")
+        return super().act(t, x)
+
+
+def make_flaky():
+    return Flaky()

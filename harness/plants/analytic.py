@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 
 from controllers.model import double_integrator, zoh
@@ -31,9 +29,12 @@ class ZOHPropagator:
         self.timestep = float(timestep)
         self.steps_per_interval = steps_per_interval(dt, timestep)
         self._A_h, self._B_h = zoh(*double_integrator(), self.timestep)
+        self._powers_cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
-    @lru_cache(maxsize=8)  # noqa: B019 (a handful of hold lengths per propagator, freed with it)
     def _powers(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """(A_h^j, sum_{i<j} A_h^i B_h) for j = 1..n; one or two hold lengths per episode."""
+        if n in self._powers_cache:
+            return self._powers_cache[n]
         phi = np.empty((n, 4, 4))
         gamma = np.empty((n, 4, 2))
         a, b = np.eye(4), np.zeros((4, 2))
@@ -41,6 +42,7 @@ class ZOHPropagator:
             b = self._A_h @ b + self._B_h
             a = self._A_h @ a
             phi[j], gamma[j] = a, b
+        self._powers_cache[n] = phi, gamma
         return phi, gamma
 
     def propagate(self, x: np.ndarray, u: np.ndarray, w: np.ndarray, n_steps: int,

@@ -7,6 +7,12 @@ import pytest
 from harness.cli import main
 
 
+@pytest.fixture(autouse=True)
+def in_a_scratch_directory(tmp_path, monkeypatch):
+    """Runs write recordings/ under the working directory: keep them out of the clone."""
+    monkeypatch.chdir(tmp_path)
+
+
 def run_cli(capsys, *argv):
     code = main(list(argv))
     out, err = capsys.readouterr()
@@ -41,7 +47,8 @@ def test_run_writes_the_json_with_the_documented_keys(capsys, tmp_path):
     assert data["final_position_error"] <= 1e-6
     # Eq. (8) on the executed nominal path is the plan's own objective (same trajectory).
     assert data["realised_cost"] == pytest.approx(data["plan"]["objective"], rel=1e-6)
-    assert list(tmp_path.iterdir()) == [path]  # no temporary file left beside it
+    assert path.exists()
+    assert not [p.name for p in tmp_path.rglob(".*")]  # no temporary file left anywhere
 
 
 def test_a_users_controller_runs_by_import_path(capsys, tmp_path):

@@ -8,6 +8,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -108,6 +109,17 @@ def _resolve(name: str, args) -> scenarios.Scenario:
     return scenario
 
 
+_NUMBER_LIST = re.compile(r"\[\s*([-+0-9.eE]+(?:,\s*[-+0-9.eE]+)*)\s*\]")
+
+
+def _json_text(data) -> str:
+    """Indented JSON with each innermost list of numbers on one line (matrices read as rows)."""
+    def one_line(match):
+        return "[" + ", ".join(n.strip() for n in match.group(1).split(",")) + "]"
+
+    return _NUMBER_LIST.sub(one_line, json.dumps(data, indent=2)) + "\n"
+
+
 def _cmd_list(args) -> int:
     width = max(map(len, scenarios.names()))
     for name in scenarios.names():
@@ -117,7 +129,7 @@ def _cmd_list(args) -> int:
 
 def _cmd_show(args) -> int:
     scenario = _resolve(args.scenario, args)
-    print(json.dumps(scenario.to_dict(), indent=2))
+    print(_json_text(scenario.to_dict()), end="")
     print(f"# settable with --set: {', '.join(scenarios.settable_keys(scenario))}")
     return 0
 
@@ -167,7 +179,7 @@ def _cmd_run(args) -> int:
     data = report(result)
     print(_summary_text(result, data))
     if args.json:
-        write_text(args.json, json.dumps(data, indent=2) + "\n")
+        write_text(args.json, _json_text(data))
         print(f"wrote {args.json}")
     _write_recording(record_path, [result], args.spawn)
     if args.png:

@@ -69,7 +69,8 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
     call_step = rr.TimeColumn("step", sequence=np.arange(len(episode.times)))
     positions = episode.physics_states[:, :2]
 
-    # 2-D world: static references, then the robot at physics rate (its trail is the path).
+    # 2-D world: static references, the path at physics rate (shown as a trail up to the time
+    # cursor), then what changes at each controller call: robot, arrows, MPC horizon.
     recording.log(f"{root}/world/plan",
                   rr.LineStrips2D(run.plan.states[None, :, :2], colors=PLANNED, radii=0.015,
                                   labels="trajectory plan"), static=True)
@@ -105,11 +106,11 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
                   static=True)
     predictions = [p for p in episode.predictions if p is not None]
     if len(predictions) == len(episode.times):
-        recording.send_columns(
-            f"{root}/world/horizon", indexes=[call_time, call_step],
-            # One (calls, N + 1, 2) array: rerun converts it whole, a list strip by strip.
-            columns=rr.LineStrips2D.columns(
-                strips=np.stack([p.states[:, :2] for p in predictions])))
+        strips = [p.states[:, :2] for p in predictions]
+        if len({strip.shape for strip in strips}) == 1:
+            strips = np.stack(strips)  # rerun converts one array whole, a list strip by strip
+        recording.send_columns(f"{root}/world/horizon", indexes=[call_time, call_step],
+                               columns=rr.LineStrips2D.columns(strips=strips))
         recording.log(f"{root}/world/horizon",
                       rr.LineStrips2D.from_fields(colors=HORIZON, radii=0.02), static=True)
 

@@ -177,3 +177,12 @@ def test_an_unwritable_recording_path_fails_before_the_episode(tmp_path, capsys,
     monkeypatch.setattr(cli, "run_scenario", lambda *a, **k: pytest.fail("episode ran"))
     assert main(["run", "mpc-wind", "--record", str(tmp_path / "no" / "x.rrd")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_a_users_horizon_of_varying_length_is_recorded(tmp_path):
+    scenario = scenarios.with_overrides(scenarios.get("lqr-wind"),
+                                        ["controller=user_controllers:make_shrinking"])
+    run = run_scenario(scenario, seed=0)
+    path = write_recording(tmp_path / "shrinking.rrd", [run])
+    strips = column(read(path)[0]["/world/horizon"], "LineStrips2D:strips")
+    assert [len(s[0]) for s in strips[:3]] == [52, 51, 50]

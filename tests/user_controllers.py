@@ -57,3 +57,25 @@ class Flaky(Brake):
 
 def make_flaky():
     return Flaky()
+
+
+class Shrinking(Brake):
+    """Predicts a horizon that shortens by one state each step (e.g. a time-to-go planner)."""
+
+    def reset(self, task):
+        super().reset(task)
+        self.prediction = None
+        self.steps_left = task.K + 1
+
+    def act(self, t, x):
+        from controllers.base import Prediction
+
+        u = super().act(t, x)
+        n = max(self.steps_left, 1)
+        self.steps_left -= 1
+        self.prediction = Prediction(states=np.tile(x, (n + 1, 1)), controls=np.tile(u, (n, 1)))
+        return u
+
+
+def make_shrinking():
+    return Shrinking()

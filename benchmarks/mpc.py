@@ -51,12 +51,15 @@ def rebuild_and_solve(task: Task, config: MPCConfig, x0: np.ndarray) -> np.ndarr
     return u.value[:, 0]
 
 
-def per_step(fn, states) -> np.ndarray:
-    times = np.empty(len(states))
+def per_step(paths: dict, states: np.ndarray) -> dict[str, np.ndarray]:
+    """Seconds per solve of each path, {name: (len(states),)}, the paths taking turns on each
+    state so that machine noise falls on all of them alike."""
+    times = {name: np.empty(len(states)) for name in paths}
     for i, x in enumerate(states):
-        started = time.perf_counter()
-        fn(x)
-        times[i] = time.perf_counter() - started
+        for name, solve in paths.items():
+            started = time.perf_counter()
+            solve(x)
+            times[name][i] = time.perf_counter() - started
     return times
 
 
@@ -78,19 +81,22 @@ def main() -> None:
     reference.solve(states[0], goal)
     fast.solve(states[0], goal)
     rebuild_and_solve(task, config, states[0])
-    a = per_step(lambda x: rebuild_and_solve(task, config, x), states)
-    b = per_step(lambda x: reference.solve(x, goal), states)
-    c = per_step(lambda x: fast.solve(x, goal), states)
-    # Interleave the two fast ones once more so that both see the same machine state.
-    c2 = per_step(lambda x: fast.solve(x, goal), states)
-    c = np.concatenate([c, c2])
+    times = per_step({"(a) rebuild": lambda x: rebuild_and_solve(task, config, x),
+                      "(b) dpp": lambda x: reference.solve(x, goal),
+                      "(c) fast": lambda x: fast.solve(x, goal)}, states)
+    a, b, c = (np.median(t) for t in times.values())
 
     print(f"per-step solve on {len(states)} states from {args.seeds} mpc-wind episodes")
     print(f"{'':<10} {'median':>10} {'p95':>10}")
-    for name, t in (("(a) rebuild", a), ("(b) dpp", b), ("(c) fast", c)):
+    for name, t in times.items():
         print(f"{name:<10} {np.median(t) * 1e6:8.0f} us {np.percentile(t, 95) * 1e6:8.0f} us")
-    print(f"a/c = {np.median(a) / np.median(c):.0f}   b/c = {np.median(b) / np.median(c):.1f}"
-          "   (ratios of medians)\n")
+    print(f"a/c = {a / c:.0f}   b/c = {b / c:.1f}   (ratios of medians, the three taking turns)")
+    # The ratios want the paths side by side; the fast path's own figure wants it as the
+    # harness runs it, back to back, without CVXPY flushing the caches between its solves.
+    alone = per_step({"(c) fast": lambda x: fast.solve(x, goal)}, np.vstack([states] * 3))
+    t = alone["(c) fast"]
+    print(f"(c) fast alone, 3 passes: median {np.median(t) * 1e6:.0f} us, "
+          f"p95 {np.percentile(t, 95) * 1e6:.0f} us\n")
 
     episodes = {}
     for integrator in ("rk4", "euler"):

@@ -116,12 +116,13 @@ def condense(task: Task, config: MPCConfig) -> CondensedProblem:
     N, mu = config.horizon, config.discount
     Phi = np.zeros((4 * N, 4))
     Gamma = np.zeros((4 * N, 2 * N))
-    power = np.eye(4)
-    for t in range(N):  # row block t is x_{t+1}
-        power = A @ power
-        Phi[4 * t:4 * t + 4] = power
+    powers = [np.eye(4)]
+    for _ in range(N):
+        powers.append(A @ powers[-1])
+    for t in range(N):  # row block t is x_{t+1} = A^{t+1} x_0 + sum_{j<=t} A^{t-j} B u_j
+        Phi[4 * t:4 * t + 4] = powers[t + 1]
         for j in range(t + 1):
-            Gamma[4 * t:4 * t + 4, 2 * j:2 * j + 2] = np.linalg.matrix_power(A, t - j) @ B
+            Gamma[4 * t:4 * t + 4, 2 * j:2 * j + 2] = powers[t - j] @ B
     state_weights = [mu**t * task.Q for t in range(1, N)] + [terminal_weight(task, config)]
     W = scipy.linalg.block_diag(*state_weights)
     R_bar = scipy.linalg.block_diag(*[mu**t * task.R for t in range(N)])
@@ -233,7 +234,13 @@ def _newton_on_active_set(problem: CondensedProblem, q: np.ndarray, U: np.ndarra
 
 
 class Solver(Protocol):
-    """One way of solving the MPC problem from a state; built once per task."""
+    """One way of solving the MPC problem from a state; built once per task.
+
+    Attributes:
+      problem: the CondensedProblem it solves (the MPC predicts with it).
+    """
+
+    problem: CondensedProblem
 
     def solve(self, x0: np.ndarray, goal: np.ndarray) -> Solution: ...
 
@@ -356,8 +363,8 @@ class MPC:
         # Building the problem costs ~3 ms; a controller reused over seeds keeps it.
         if getattr(self, "task", None) is not task:
             self.task = task
-            self.problem = condense(task, self.config)
             self.solver = self._solver_factory(task, self.config)
+            self.problem = self.solver.problem
         self.prediction = None
         self.last_solve = None
         self._previous: np.ndarray | None = None

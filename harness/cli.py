@@ -6,6 +6,7 @@ Errors in what the user typed are one line on stderr and exit code 2, never a tr
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import re
@@ -18,11 +19,10 @@ from threadpoolctl import threadpool_limits
 from controllers.trajectory import TrajectoryError
 from harness import scenarios
 from harness.conformance import DEFAULT_TOLERANCE, check_model
-from harness.experiment import Run, run_scenario
+from harness.experiment import Run, build_plant, run_name, run_scenario
 from harness.files import check_writable, write_text
 from harness.metrics import report
-from harness.plants.mujoco import MujocoPlant
-from harness.plot import figure_path, require_matplotlib, write_figure
+from harness.plot import require_matplotlib, write_figure
 from harness.record import write_recording
 from harness.runner import ControllerError
 
@@ -162,10 +162,10 @@ def _have_display() -> bool:
 
 def _cmd_run(args) -> int:
     scenario = _resolve(args.scenario, args)
-    sim, seed = scenario.sim.plant, args.seed
+    seed, name = args.seed, run_name(scenario, args.seed)
     if args.json:
         check_writable(args.json)
-    record_path = _recording_target(args, f"{scenario.name}-{sim}-seed{seed}.rrd")
+    record_path = _recording_target(args, f"{name}.rrd")
     if args.png:
         directory = Path(args.png)
         try:
@@ -173,7 +173,7 @@ def _cmd_run(args) -> int:
         except OSError as error:
             raise ValueError(f"cannot create --png directory {directory}: {error.strerror}") \
                 from None
-        check_writable(directory / f"{scenario.name}-{sim}-seed{seed}.png")
+        figure = check_writable(directory / f"{name}.png")
         require_matplotlib()  # a missing matplotlib is reported now, not after the run
     result = run_scenario(scenario, seed=seed, twin=args.twin)
     data = report(result)
@@ -183,7 +183,7 @@ def _cmd_run(args) -> int:
         print(f"wrote {args.json}")
     _write_recording(record_path, [result], args.spawn)
     if args.png:
-        print(f"wrote {write_figure(result, figure_path(result, args.png))}")
+        print(f"wrote {write_figure(result, figure)}")
     if args.strict and data["solver_failures"]:
         print(f"{PROG}: --strict: {data['solver_failures']} solver failures", file=sys.stderr)
         return 1
@@ -206,9 +206,8 @@ def _cmd_check_model(args) -> int:
     scenario = scenarios.with_overrides(scenarios.get(args.scenario), args.overrides)
     if args.mjcf:
         scenario = scenarios.with_overrides(scenario, [f"sim.model={args.mjcf}"])
-    sim, task = scenario.sim, scenario.task
-    plant = MujocoPlant(sim.model_path, dt=task.dt, timestep=sim.timestep,
-                        integrator=sim.integrator, mass=sim.mass)
+    sim, task = dataclasses.replace(scenario.sim, plant="mujoco"), scenario.task
+    plant = build_plant(sim, task.dt)
     result = check_model(plant, task, tolerance=args.tol)
     print(f"{sim.model_path}: {sim.integrator.upper()}, timestep {sim.timestep:g} s, "
           f"{plant.steps_per_interval} physics steps per dt = {task.dt:g} s, mass {sim.mass:g} kg")

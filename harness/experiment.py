@@ -49,6 +49,11 @@ class Run:
         return self.episode.states - self.twin.states
 
 
+def run_name(scenario: Scenario, seed: int) -> str:
+    """<scenario>-<sim>-seed<N>: the stem of a run's recording and figure."""
+    return f"{scenario.name}-{scenario.sim.plant}-seed{seed}"
+
+
 def build_plant(sim: SimConfig, dt: float) -> Plant:
     if sim.plant == "analytic":
         return AnalyticPlant(dt=dt, timestep=sim.timestep)

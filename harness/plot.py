@@ -25,10 +25,6 @@ def require_matplotlib():
     return plt
 
 
-def figure_path(run: Run, directory: str | os.PathLike) -> Path:
-    return Path(directory) / f"{run.scenario.name}-{run.scenario.sim.plant}-seed{run.seed}.png"
-
-
 def write_figure(run: Run, path: str | os.PathLike) -> Path:
     """Trajectory and control panels of one run, as in the seed's Figs. 1-3."""
     plt = require_matplotlib()

@@ -39,11 +39,6 @@ WIND = [40, 160, 90]
 LIMIT = [230, 230, 230]
 
 
-def default_path(run: Run, directory: str | os.PathLike = "recordings") -> Path:
-    """recordings/<scenario>-<sim>-seed<N>.rrd"""
-    return Path(directory) / f"{run.scenario.name}-{run.scenario.sim.plant}-seed{run.seed}.rrd"
-
-
 @functools.cache  # reading package metadata costs ~7 ms, a third of a recording
 def versions() -> dict[str, str]:
     found = {}
@@ -104,9 +99,8 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
                                     vectors=WIND_ARROW * wind_force))
     recording.log(f"{root}/world/wind", rr.Arrows2D.from_fields(colors=WIND, radii=0.02),
                   static=True)
-    predictions = [p for p in episode.predictions if p is not None]
-    if len(predictions) == len(episode.times):
-        strips = [p.states[:, :2] for p in predictions]
+    strips = _horizons(run)
+    if strips is not None:
         if len({strip.shape for strip in strips}) == 1:
             strips = np.stack(strips)  # rerun converts one array whole, a list strip by strip
         recording.send_columns(f"{root}/world/horizon", indexes=[call_time, call_step],
@@ -165,6 +159,15 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
                       static=True)
 
 
+def _horizons(run: Run) -> list[np.ndarray] | None:
+    """The predicted path (N + 1, 2) of every controller call, or None unless every call
+    made a prediction (a horizon missing at some steps would be a misleading picture)."""
+    predictions = run.episode.predictions
+    if any(p is None for p in predictions):
+        return None
+    return [p.states[:, :2] for p in predictions]
+
+
 def _bounds(runs: list[Run]) -> rrb.VisualBounds2D:
     """One frame for every 2-D view, on everything there is to see, with a margin: compared
     runs are drawn at the same scale."""
@@ -179,8 +182,7 @@ def _bounds(runs: list[Run]) -> rrb.VisualBounds2D:
 def _run_views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bool) -> list:
     base = _root(prefix)
     title = f"{run.scenario.name} ({run.scenario.controller}, {run.scenario.sim.plant})"
-    shown = "path, plan, MPC horizon" if run.episode.predictions[0] is not None else \
-        "path and plan"
+    shown = "path and plan" if _horizons(run) is None else "path, plan, MPC horizon"
     # The path entity shows everything up to the time cursor (a trail); the robot, arrows and
     # the MPC horizon show their latest value, so they move with the cursor.
     trail = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),

@@ -45,6 +45,8 @@ def test_interval_derivatives_agree_with_mujocos_transition_fd(task, integrator)
         mujoco.mjd_transitionFD(model, data, 1e-6, True, A_step, B_step, None, None)
         A_fd, B_fd = A_step @ A_fd, A_step @ B_fd + B_step
         mujoco.mj_step(model, data)
+    # mjd_transitionFD at eps 1e-6 rounds by ~2e-16 / 1e-6 = 2e-10 per step, 10 steps here,
+    # ours by less (eps 1e-4); 1e-7 is far above both and far below Euler's h dt / 2 = 5e-4.
     np.testing.assert_allclose(A, A_fd, atol=1e-7)
     np.testing.assert_allclose(B, B_fd, atol=1e-7)
 

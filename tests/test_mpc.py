@@ -168,6 +168,7 @@ class FailingAt:
 
     def __init__(self, task, config, failing):
         self.inner = make_solver(task, config)
+        self.problem = self.inner.problem
         self.failing, self.calls = failing, 0
 
     def solve(self, x0, goal):

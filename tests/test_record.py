@@ -71,6 +71,7 @@ def test_executed_path_has_one_sample_per_physics_step(recording, mpc_run):
     batches, _ = read(recording)
     positions = np.array(column(batches["/world/path"], "Points2D:positions")).reshape(-1, 2)
     assert len(positions) == len(mpc_run.episode.physics_states) == 5101
+    # Rerun stores positions as float32: 6e-8 relative, so 1e-6 is rounding, not a change.
     np.testing.assert_allclose(positions, mpc_run.episode.physics_states[:, :2], rtol=1e-6)
 
 

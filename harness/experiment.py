@@ -96,24 +96,60 @@ def load_factory(spec: str) -> Callable[[], Controller]:
     return make
 
 
-def run_scenario(scenario: Scenario, *, seed: int = 0, twin: bool = False) -> Run:
-    """Plan, build the controller and plant, draw the wind for `seed`, run one episode.
+@dataclass(frozen=True, eq=False)
+class Setup:
+    """What a configuration builds once and reuses over seeds: its plan, plant and controller.
+
+    A campaign worker keeps one Setup per configuration; every episode from it is the episode
+    `run_scenario` would give for the same seed (the plant and the controller are reset at the
+    start of each episode, and nothing in them depends on the previous one).
+
+    Attributes:
+      scenario: the resolved config.
+      plan: the trajectory plan of scenario.task.
+      plant: the plant of scenario.sim.
+      make_controller: returns a fresh controller.
+      controller: the instance reused over seeds.
+    """
+
+    scenario: Scenario
+    plan: Plan
+    plant: Plant
+    make_controller: Callable[[], Controller]
+    controller: Controller
+
+
+def prepare(scenario: Scenario) -> Setup:
+    """Build the plant (first: a bad MJCF fails before any solve), plan, build the controller."""
+    plant = build_plant(scenario.sim, scenario.task.dt)
+    plan = plan_trajectory(scenario.task)
+    make_controller = controller_factory(scenario, plan)
+    return Setup(scenario=scenario, plan=plan, plant=plant, make_controller=make_controller,
+                 controller=make_controller())
+
+
+def run_seed(setup: Setup, seed: int, *, twin: bool = False) -> Run:
+    """One episode of a prepared configuration with wind seed `seed`.
 
     With twin=True the analytic plant runs beside the MuJoCo one: a fresh controller from the
     same factory, the very same wind draws.
     """
-    task = scenario.task
+    scenario, task = setup.scenario, setup.scenario.task
     if twin and scenario.sim.plant != "mujoco":
         raise ValueError("--twin runs the analytic model beside MuJoCo; it needs --sim mujoco")
-    plant = build_plant(scenario.sim, task.dt)  # first: a bad MJCF fails before any solve
-    plan = plan_trajectory(task)
-    make_controller = controller_factory(scenario, plan)
     disturbances = GaussianWind(task.wind_covariance, seed).draws(scenario.n_intervals)
-    episode = run_episode(make_controller(), plant, task, disturbances,
+    episode = run_episode(setup.controller, setup.plant, task, disturbances,
                           replan_every=scenario.replan_every)
     twin_episode = None
     if twin:
         analytic = build_plant(replace(scenario.sim, plant="analytic"), task.dt)
-        twin_episode = run_episode(make_controller(), analytic, task, disturbances,
+        twin_episode = run_episode(setup.make_controller(), analytic, task, disturbances,
                                    replan_every=scenario.replan_every)
-    return Run(scenario=scenario, seed=seed, plan=plan, episode=episode, twin=twin_episode)
+    return Run(scenario=scenario, seed=seed, plan=setup.plan, episode=episode, twin=twin_episode)
+
+
+def run_scenario(scenario: Scenario, *, seed: int = 0, twin: bool = False) -> Run:
+    """Plan, build the controller and plant, draw the wind for `seed`, run one episode."""
+    if twin and scenario.sim.plant != "mujoco":
+        raise ValueError("--twin runs the analytic model beside MuJoCo; it needs --sim mujoco")
+    return run_seed(prepare(scenario), seed, twin=twin)

@@ -19,6 +19,7 @@ from threadpoolctl import threadpool_limits
 from controllers.trajectory import TrajectoryError
 from harness import scenarios
 from harness.conformance import DEFAULT_TOLERANCE, check_model
+from harness.conformance import report_text as conformance_text
 from harness.experiment import Run, build_plant, run_name, run_scenario
 from harness.files import check_writable, write_text
 from harness.metrics import report
@@ -97,6 +98,10 @@ def _parser() -> argparse.ArgumentParser:
                        metavar="KEY=VALUE", help="override a config key, e.g. sim.integrator=euler")
     check.add_argument("--tol", type=float, default=DEFAULT_TOLERANCE,
                        help=f"largest entry difference accepted (default {DEFAULT_TOLERANCE:g})")
+    check.add_argument("--state", metavar="[PX,PY,VX,VY]", help="check at this state only "
+                       "(default: several points, at rest and moving)")
+    check.add_argument("--control", metavar="[UX,UY]", help="with --state: the held control "
+                       "(default [0, 0])")
     return parser
 
 
@@ -184,6 +189,11 @@ def _cmd_run(args) -> int:
     _write_recording(record_path, [result], args.spawn)
     if args.png:
         print(f"wrote {write_figure(result, figure)}")
+    if data["diverged"]:
+        where = data["diverged"]
+        print(f"{PROG}: the simulation diverged at t={where['time']:.3f} s (physics step "
+              f"{where['physics_step']}): {where['reason']}", file=sys.stderr)
+        return 1
     if args.strict and data["solver_failures"]:
         print(f"{PROG}: --strict: {data['solver_failures']} solver failures", file=sys.stderr)
         return 1
@@ -206,22 +216,42 @@ def _cmd_check_model(args) -> int:
     scenario = scenarios.with_overrides(scenarios.get(args.scenario), args.overrides)
     if args.mjcf:
         scenario = scenarios.with_overrides(scenario, [f"sim.model={args.mjcf}"])
-    sim, task = dataclasses.replace(scenario.sim, plant="mujoco"), scenario.task
-    plant = build_plant(sim, task.dt)
-    result = check_model(plant, task, tolerance=args.tol)
+    scenario = dataclasses.replace(scenario, sim=dataclasses.replace(scenario.sim,
+                                                                     plant="mujoco"))
+    sim, task = scenario.sim, scenario.task
+    if args.control is not None and args.state is None:
+        raise UsageError("--control needs --state: the operating point is both")
+    points = None
+    if args.state is not None:
+        points = [(_json_vector("--state", args.state, 4),
+                   np.zeros(2) if args.control is None else
+                   _json_vector("--control", args.control, 2))]
+    plant = build_plant(scenario)
+    if scenario.wind.gusts == "air":  # the steady part of the air blows at every point
+        plant.model.opt.wind[:2] = scenario.wind.mean
+    result = check_model(plant, task, tolerance=args.tol, points=points)
     print(f"{sim.model_path}: {sim.integrator.upper()}, timestep {sim.timestep:g} s, "
           f"{plant.steps_per_interval} physics steps per dt = {task.dt:g} s, mass {sim.mass:g} kg")
-    print(f"  max |A_plant - A_d| = {result.A_error:.3g}")
-    print(f"  max |B_plant - B_d| = {result.B_error:.3g}")
-    for name, plant_value, model_value in result.worst_entries():
-        print(f"  largest in {name[0]}: {name} plant {plant_value:.9g}, model {model_value:.9g}")
-    verdict = "PASS: the plant is" if result.passed else "FAIL: the plant is not"
-    print(f"{verdict} the planning model to {result.tolerance:g}")
+    print(conformance_text(result))
     return 0 if result.passed else 1
+
+
+def _json_vector(flag: str, text: str, n: int) -> np.ndarray:
+    try:
+        value = np.asarray(json.loads(text), dtype=float)
+    except (json.JSONDecodeError, TypeError, ValueError):
+        value = None
+    if value is None or value.shape != (n,) or not np.all(np.isfinite(value)):
+        raise UsageError(f"{flag} expects a JSON list of {n} finite numbers, got {text!r}")
+    return value
 
 
 def _vector(values) -> str:
     return "[" + ", ".join(f"{v:+.3f}" for v in values) + "]"
+
+
+def _number(value, spec: str) -> str:
+    return "diverged" if value is None else format(value, spec)
 
 
 def _ms(value) -> str:
@@ -238,23 +268,48 @@ def _summary_text(result: Run, data: dict) -> str:
                  f"{data['bound_violation_steps']} physics steps over, by up to "
                  f"{data['control_bound_violation']:.3g}")
     twin = data.get("twin")
+    plan = data["plan"]
+    act = data["act_ms"]
+    solve = data["solve_ms"]
     rows = [
-        ("plan", f"{data['plan']['status']}, objective {data['plan']['objective']:.2f}, "
-                 f"{data['plan']['solve_ms']:.1f} ms"),
-        ("final state", f"{_vector(data['final_state'])}  (goal "
-                        f"{_vector(scenario.task.x_goal)})"),
-        ("final position error", f"{data['final_position_error']:.4g} m"),
-        ("final state error", f"{data['final_state_error']:.4g}"),
-        ("max ||u||", f"{data['max_control_norm']:.4f} (a_max {scenario.task.a_max:g}); "
-                      f"bound violations: {violation}"),
-        ("realised cost", f"{data['realised_cost']:.2f} (eq. 8 on the executed path)"),
-        ("solve time per step", "no per-step solve" if data["solve_ms"]["median"] is None else
-         f"median {_ms(data['solve_ms']['median'])}, p95 {_ms(data['solve_ms']['p95'])}, "
-         f"max {_ms(data['solve_ms']['max'])}; solver failures {data['solver_failures']}"),
+        ("plan", f"{plan['status']}, objective {plan['objective']:.2f}, "
+                 f"{plan['solve_ms']:.1f} ms" if plan["objective"] is not None else
+         f"none: {plan['error']}; the controller runs without a reference plan"),
+    ]
+    if data["diverged"]:
+        where = data["diverged"]
+        rows.append(("DIVERGED", f"at t={where['time']:.3f} s (physics step "
+                                 f"{where['physics_step']}, control step "
+                                 f"{where['control_step']}): {where['reason']}; no final "
+                                 f"state is scored"))
+    else:
+        rows += [
+            ("final state", f"{_vector(data['final_state'])}  (goal "
+                            f"{_vector(scenario.task.x_goal)})"),
+            ("final position error", f"{data['final_position_error']:.4g} m"),
+            ("final state error", f"{data['final_state_error']:.4g}"),
+        ]
+    rows.append(("max ||u||", f"{data['max_control_norm']:.4f} (a_max {scenario.task.a_max:g});"
+                              f" bound violations: {violation}"))
+    if data["realised_cost"] is not None:
+        rows.append(("realised cost", f"{data['realised_cost']:.2f} (eq. 8 on the executed "
+                                      f"path)"))
+    rows += [
+        ("controller time per call", f"median {_ms(act['median'])}, p95 {_ms(act['p95'])}, "
+                                     f"max {_ms(act['max'])}"),
+        ("solve time per step", "no per-step solve reported" if solve["median"] is None else
+         f"median {_ms(solve['median'])}, p95 {_ms(solve['p95'])}, max {_ms(solve['max'])}; "
+         f"solver failures {data['solver_failures']}"
+         + (f"; paths {', '.join(f'{k} {v}' for k, v in data['solve_methods'].items())}"
+            if data["solve_methods"] else "")),
         ("model residual", f"max {data['model_residual']['max']:.3g}, "
                            f"rms {data['model_residual']['rms']:.3g} (plant minus ZOH model, "
                            f"per step)"),
     ]
+    if data["wait_steps"]["max"]:
+        rows.append(("actuator wait", f"median {data['wait_steps']['median']:g}, max "
+                                      f"{data['wait_steps']['max']} physics steps (delay and "
+                                      f"latency)"))
     if twin:
         rows.append(("twin (MuJoCo - analytic)",
                      f"max {twin['max_state_difference']:.3g}, final "
@@ -269,11 +324,11 @@ def _comparison_table(runs: list[Run], reports: list[dict]) -> str:
     rows = [
         ("controller", lambda r: r["controller"]),
         ("plant", lambda r: r["sim"]),
-        ("final position error [m]", lambda r: f"{r['final_position_error']:.4g}"),
-        ("final state error", lambda r: f"{r['final_state_error']:.4g}"),
+        ("final position error [m]", lambda r: _number(r["final_position_error"], ".4g")),
+        ("final state error", lambda r: _number(r["final_state_error"], ".4g")),
         ("max ||u||", lambda r: f"{r['max_control_norm']:.4f}"),
         ("bound violations", lambda r: str(r["bound_violation_steps"])),
-        ("realised cost", lambda r: f"{r['realised_cost']:.1f}"),
+        ("realised cost", lambda r: _number(r["realised_cost"], ".1f")),
         ("median solve [ms]", lambda r: _ms(r["solve_ms"]["median"]).removesuffix(" ms")),
         ("solver failures", lambda r: str(r["solver_failures"])),
         ("model residual max", lambda r: f"{r['model_residual']['max']:.3g}"),

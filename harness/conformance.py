@@ -1,5 +1,9 @@
-"""Is the MJCF plant the planning model? Linearise one control interval of physics and compare
-it with the (A_d, B_d) the controllers plan on."""
+"""Is the MJCF plant the planning model? Run one control interval of physics at several
+operating points and compare it with the affine map x' = A_d x + B_d u the controllers plan
+on: the state it reaches (the affine part: a constant drift shows here), and its derivatives
+(A, B by finite differences). A structural survey names what in the file would make the plant
+depart somewhere even where these points do not see it (a joint range, a ctrlrange, gravity
+along a joint, contacts, fluid forces, actuator states the planner lacks)."""
 
 from __future__ import annotations
 
@@ -17,23 +21,32 @@ from harness.plants.mujoco import MujocoPlant
 # we care to see (Euler at 1 kHz misplaces B_d by h dt / 2 = 5e-5).
 FD_EPS = 1e-4
 DEFAULT_TOLERANCE = 1e-6
+STATE_NAMES = ("px", "py", "vx", "vy")
 
 
 @dataclass(frozen=True, eq=False)
-class Conformance:
-    """Physics over one control interval against the planning model.
+class OperatingPoint:
+    """Physics over one control interval from (x, u), against the planning model.
 
     Attributes:
-      A_plant: (4, 4), B_plant: (4, 2) physics linearised over dt (B per unit acceleration).
+      x: (4,) the state, u: (2,) the held control (an acceleration, ctrl = mass * u).
+      next_plant: (4,) the state physics reaches after dt; next_model: (4,) A_d x + B_d u.
+      A_plant: (4, 4), B_plant: (4, 2) physics linearised about (x, u) over dt.
       A_model: (4, 4), B_model: (4, 2) the exact ZOH model.
-      tolerance: largest entry difference allowed.
     """
 
+    x: np.ndarray
+    u: np.ndarray
+    next_plant: np.ndarray
+    next_model: np.ndarray
     A_plant: np.ndarray
     B_plant: np.ndarray
     A_model: np.ndarray
     B_model: np.ndarray
-    tolerance: float
+
+    @property
+    def affine_error(self) -> float:
+        return float(np.abs(self.next_plant - self.next_model).max())
 
     @property
     def A_error(self) -> float:
@@ -44,21 +57,49 @@ class Conformance:
         return float(np.abs(self.B_plant - self.B_model).max())
 
     @property
-    def passed(self) -> bool:
-        return max(self.A_error, self.B_error) <= self.tolerance
+    def error(self) -> float:
+        return max(self.affine_error, self.A_error, self.B_error)
 
-    def worst_entries(self) -> list[tuple[str, float, float]]:
-        """(name, plant, model) of the largest difference in A and in B."""
+    def departures(self, tolerance: float) -> list[str]:
+        """Each entry beyond the tolerance, named: 'A[2,2] plant 0.951229 model 1'."""
         out = []
+        for i in np.flatnonzero(np.abs(self.next_plant - self.next_model) > tolerance):
+            out.append(f"x'[{STATE_NAMES[i]}] plant {self.next_plant[i]:.9g} model "
+                       f"{self.next_model[i]:.9g}")
         for name, plant, model in (("A", self.A_plant, self.A_model),
                                    ("B", self.B_plant, self.B_model)):
-            i, j = np.unravel_index(np.argmax(np.abs(plant - model)), plant.shape)
-            out.append((f"{name}[{i},{j}]", float(plant[i, j]), float(model[i, j])))
+            for i, j in zip(*np.nonzero(np.abs(plant - model) > tolerance), strict=True):
+                out.append(f"{name}[{i},{j}] plant {plant[i, j]:.9g} model {model[i, j]:.9g}")
         return out
 
 
+@dataclass(frozen=True, eq=False)
+class Conformance:
+    """The plant against the planning model.
+
+    Attributes:
+      points: the operating points checked.
+      findings: what in the model would make it depart from the planning model somewhere,
+        each named (empty for a pure double integrator).
+      tolerance: largest entry difference allowed.
+    """
+
+    points: tuple[OperatingPoint, ...]
+    findings: tuple[str, ...]
+    tolerance: float
+
+    @property
+    def error(self) -> float:
+        return max(point.error for point in self.points)
+
+    @property
+    def passed(self) -> bool:
+        return self.error <= self.tolerance and not self.findings
+
+
 def simulate_interval(plant: MujocoPlant, x: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """x_{k+1} (4,) after one control interval of physics from x holding u, no wind."""
+    """x_{k+1} (4,) after one control interval of physics from x holding u, no wind kick
+    (the plant's steady air, when it has one, blows)."""
     model, data, robot = plant.model, plant.data, plant.robot
     mujoco.mj_resetData(model, data)
     data.qpos[robot.qpos], data.qvel[robot.qvel] = x[:2], x[2:]
@@ -72,7 +113,7 @@ def linearise_interval(plant: MujocoPlant, x: np.ndarray, u: np.ndarray) -> tupl
     """d x_{k+1} = A dx_k + B du_k over one control interval of physics, about (x, u).
 
     Centred finite differences of the whole interval through mj_step, so they see the
-    integrator, damping, mass, gear and anything else in the file. (MuJoCo's own
+    integrator, damping, mass, gear, drag and anything else in the file. (MuJoCo's own
     mjd_transitionFD refuses RK4, the default; for the other integrators the tests check this
     against mjd_transitionFD composed over the physics steps.) B is per unit commanded
     acceleration, ctrl = mass * u.
@@ -94,9 +135,123 @@ def linearise_interval(plant: MujocoPlant, x: np.ndarray, u: np.ndarray) -> tupl
     return A, B
 
 
-def check_model(plant: MujocoPlant, task: Task, *,
-                tolerance: float = DEFAULT_TOLERANCE) -> Conformance:
-    """Linearise physics at the task's start state with zero control and compare."""
-    A_plant, B_plant = linearise_interval(plant, task.x_start, np.zeros(2))
+def default_points(task: Task) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Where the controllers use the plant: at rest and in motion, coasting and at full thrust
+    (controls on the bound, along an axis and along a diagonal)."""
+    a = task.a_max
+    moving = np.array([2.0, -3.0, 1.5, -1.0])
+    return [(task.x_start, np.zeros(2)), (task.x_start, np.array([a, 0.0])),
+            (task.x_goal, np.array([-0.6 * a, 0.8 * a])), (moving, np.zeros(2)),
+            (moving, np.array([0.0, -a]))]
+
+
+def survey(plant: MujocoPlant) -> list[str]:
+    """What in the model would make it depart from a double integrator somewhere, named."""
+    model, robot = plant.model, plant.robot
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    findings = []
+    joints = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ("x", "y")]
+    for name, joint, axis in zip(("x", "y"), joints, np.eye(3)[:2], strict=True):
+        world_axis = data.xaxis[joint]
+        if np.abs(world_axis - axis).max() > 1e-9:
+            findings.append(f"joint {name!r} slides along {np.round(world_axis, 6).tolist()} in "
+                            f"the world, not {axis.tolist()}")
+        gravity = float(model.opt.gravity @ world_axis)
+        if gravity:
+            findings.append(f"gravity {model.opt.gravity.tolist()} pulls along joint {name!r} "
+                            f"with {gravity:g} m/s^2")
+        if model.jnt_limited[joint]:
+            findings.append(f"joint {name!r} has a range {model.jnt_range[joint].tolist()} "
+                            f"(limited): the planner's plane has no walls")
+        dof = model.jnt_dofadr[joint]
+        for prop, values in (("damping", model.dof_damping), ("armature", model.dof_armature),
+                             ("frictionloss", model.dof_frictionloss),
+                             ("stiffness", model.jnt_stiffness)):
+            index = joint if prop == "stiffness" else dof
+            if values[index]:
+                findings.append(f"joint {name!r} has {prop}={values[index]:g}")
+    if model.nv != 2:
+        findings.append(f"the model has {model.nv} degrees of freedom, the planner 2")
+    if model.na:
+        findings.append(f"the actuators have {model.na} activation states (actuator dynamics, "
+                        f"e.g. a filter lag) that the planner does not have")
+    for name, actuator in zip(("ax", "ay"), robot.actuators, strict=True):
+        if model.actuator_ctrllimited[actuator]:
+            findings.append(f"actuator {name!r} has ctrlrange "
+                            f"{model.actuator_ctrlrange[actuator].tolist()}: a box the norm "
+                            f"bound does not respect")
+        if model.actuator_forcelimited[actuator]:
+            findings.append(f"actuator {name!r} has forcerange "
+                            f"{model.actuator_forcerange[actuator].tolist()}")
+        gain = model.actuator_gear[actuator, 0] * model.actuator_gainprm[actuator, 0]
+        if abs(gain - 1.0) > 1e-12 or np.any(model.actuator_biasprm[actuator, :3]):
+            findings.append(f"actuator {name!r} delivers {gain:g} N per unit of ctrl "
+                            f"(gear x gain), not 1")
+    mass = float(model.body_subtreemass[robot.body])
+    if abs(mass - plant.mass) > 1e-12 * plant.mass:
+        findings.append(f"the robot's mass is {mass:g} kg, the planner's sim.mass "
+                        f"{plant.mass:g} kg")
+    if model.opt.density > 0 or model.opt.viscosity > 0:
+        findings.append(f"fluid forces: opt.density={model.opt.density:g}, "
+                        f"opt.viscosity={model.opt.viscosity:g} (drag the planner lacks)")
+    contacts_on = not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT
+    colliding = np.flatnonzero((model.geom_contype != 0) | (model.geom_conaffinity != 0))
+    if contacts_on and colliding.size > 1:
+        names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"#{g}"
+                 for g in colliding]
+        findings.append(f"contacts are on and geoms {', '.join(names)} can collide")
+    return findings
+
+
+def check_model(plant: MujocoPlant, task: Task, *, tolerance: float = DEFAULT_TOLERANCE,
+                points: list[tuple[np.ndarray, np.ndarray]] | None = None) -> Conformance:
+    """Compare the plant with the planning model at `points` (default_points when None).
+
+    Raises:
+      ValueError: tolerance not a finite number > 0, or a point of the wrong shape.
+    """
+    if not (isinstance(tolerance, (int, float)) and np.isfinite(tolerance) and tolerance > 0):
+        raise ValueError(f"--tol must be a finite number > 0, got {tolerance!r}")
     A_model, B_model = task.discrete_model()
-    return Conformance(A_plant, B_plant, A_model, B_model, float(tolerance))
+    checked = []
+    for x, u in default_points(task) if points is None else points:
+        x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+        A_plant, B_plant = linearise_interval(plant, x, u)
+        checked.append(OperatingPoint(x=x, u=u, next_plant=simulate_interval(plant, x, u),
+                                      next_model=A_model @ x + B_model @ u, A_plant=A_plant,
+                                      B_plant=B_plant, A_model=A_model, B_model=B_model))
+    return Conformance(points=tuple(checked), findings=tuple(survey(plant)),
+                       tolerance=float(tolerance))
+
+
+def report_text(result: Conformance) -> str:
+    """What check-model prints after its header line."""
+    lines = []
+    for point in result.points:
+        lines.append(f"  at x={_vector(point.x)}, u={_vector(point.u)}: max |x' - (A_d x + B_d "
+                     f"u)| {point.affine_error:.3g}, |A - A_d| {point.A_error:.3g}, "
+                     f"|B - B_d| {point.B_error:.3g}")
+        departures = point.departures(result.tolerance)
+        for entry in departures[:6]:
+            lines.append(f"      {entry}")
+        if len(departures) > 6:
+            lines.append(f"      ... and {len(departures) - 6} more entries")
+    for finding in result.findings:
+        lines.append(f"  model: {finding}")
+    if result.passed:
+        lines.append(f"PASS: the plant is the planning model to {result.tolerance:g} at "
+                     f"{len(result.points)} operating points, and nothing in the model departs")
+    else:
+        why = []
+        if result.error > result.tolerance:
+            why.append(f"it departs by up to {result.error:.3g}")
+        if result.findings:
+            why.append(f"{len(result.findings)} model feature(s) above")
+        lines.append(f"FAIL: the plant is not the planning model to {result.tolerance:g} "
+                     f"({'; '.join(why)})")
+    return "\n".join(lines)
+
+
+def _vector(values) -> str:
+    return "[" + ", ".join(f"{v:g}" for v in values) + "]"

@@ -10,12 +10,16 @@ import numpy as np
 
 from controllers.base import Controller
 from controllers.mpc import MPC
-from controllers.trajectory import OpenLoop, Plan, plan_trajectory
+from controllers.trajectory import OpenLoop, Plan, TrajectoryError, plan_trajectory
+from controllers.tvlqr import TVLQR
 from harness.plants import Plant
-from harness.plants.analytic import AnalyticPlant
-from harness.runner import Episode, run_episode
-from harness.scenarios import Scenario, SimConfig
-from harness.wind import GaussianWind
+from harness.plants.analytic import AnalyticPlant, steps_per_interval
+from harness.runner import ControllerError, Episode, Timing, run_episode
+from harness.scenarios import Scenario
+from harness.wind import draw_weather, stream
+
+# Controllers that execute or track the trajectory plan: without a feasible plan they cannot run.
+NEEDS_PLAN = ("open-loop", "tvlqr")
 
 
 @dataclass(frozen=True, eq=False)
@@ -25,7 +29,9 @@ class Run:
     Attributes:
       scenario: the resolved config.
       seed: the wind seed.
-      plan: the trajectory optimiser's plan for the task (the reference path in every view).
+      plan: the trajectory optimiser's plan for the task (the reference path in every view),
+        or None when the task has no feasible plan and the controller does not need one.
+      plan_error: why there is no plan (the optimiser's message), or None.
       episode: the run on scenario.sim.plant.
       twin: with `twin=True`, the same controller (a fresh instance) and wind on the analytic
         plant, closing its own loop; None otherwise.
@@ -33,9 +39,10 @@ class Run:
 
     scenario: Scenario
     seed: int
-    plan: Plan
+    plan: Plan | None
     episode: Episode
     twin: Episode | None = None
+    plan_error: str | None = None
 
     @property
     def twin_difference(self) -> np.ndarray | None:
@@ -46,7 +53,8 @@ class Run:
         """
         if self.twin is None:
             return None
-        return self.episode.states - self.twin.states
+        n = min(len(self.episode.states), len(self.twin.states))  # either may have diverged
+        return self.episode.states[:n] - self.twin.states[:n]
 
 
 def run_name(scenario: Scenario, seed: int) -> str:
@@ -54,43 +62,84 @@ def run_name(scenario: Scenario, seed: int) -> str:
     return f"{scenario.name}-{scenario.sim.plant}-seed{seed}"
 
 
-def build_plant(sim: SimConfig, dt: float) -> Plant:
+def build_plant(scenario: Scenario) -> Plant:
+    """The plant of scenario.sim, with the scenario's air when the wind is air."""
+    sim, dt = scenario.sim, scenario.task.dt
+    scenario.check()
     if sim.plant == "analytic":
         return AnalyticPlant(dt=dt, timestep=sim.timestep)
     # Imported here so that analytic-only use never loads MuJoCo.
     from harness.plants.mujoco import MujocoPlant
 
+    air = scenario.wind.gusts == "air"
     return MujocoPlant(sim.model_path, dt=dt, timestep=sim.timestep, integrator=sim.integrator,
-                       mass=sim.mass)
+                       mass=sim.mass, mass_scale=sim.mass_scale, actuator_tau=sim.actuator_tau,
+                       thrust_scale=sim.thrust_scale,
+                       density=scenario.wind.density if air else None,
+                       viscosity=scenario.wind.viscosity if air else None)
 
 
-def controller_factory(scenario: Scenario, plan: Plan) -> Callable[[], Controller]:
+def ideal_twin(scenario: Scenario) -> Scenario:
+    """The scenario on the ideal model: the analytic plant with none of the plant's physics.
+
+    Raises:
+      ValueError: the wind is air, which the ideal model cannot blow.
+    """
+    if scenario.wind.gusts == "air":
+        raise ValueError("--twin: the ideal model has no aerodynamics to blow wind.gusts=air "
+                         "through; a twin run needs wind.gusts=none or force")
+    sim = replace(scenario.sim, plant="analytic", mass_scale=1.0, actuator_tau=0.0,
+                  thrust_scale=1.0)
+    return replace(scenario, sim=sim)
+
+
+def controller_factory(scenario: Scenario, plan: Plan | None) -> Callable[[], Controller]:
     """A function returning a fresh controller instance (a twin run needs two)."""
     name = scenario.controller
     if name == "open-loop":
         return lambda: OpenLoop(plan)
+    if name == "tvlqr":
+        return lambda: TVLQR(plan)
     if name == "mpc":
         return lambda: MPC(scenario.mpc)
     return load_factory(name)
 
 
 def load_factory(spec: str) -> Callable[[], Controller]:
-    """`package.module:factory` -> the factory, checked to make something with reset and act."""
+    """`package.module:factory` -> the factory, checked to make something with reset and act.
+
+    Raises:
+      ValueError: no such module or no such factory (a usage error).
+      ControllerError: the module raised while being imported, the factory raised, or what it
+        made is not a controller (the controller's own error).
+    """
     module_name, _, attribute = spec.partition(":")
     try:
         module = importlib.import_module(module_name)
-    except ImportError as error:
-        raise ValueError(f"controller {spec!r}: cannot import {module_name!r} ({error})") from None
+    except ModuleNotFoundError as error:
+        if error.name is not None and module_name.startswith(error.name):
+            raise ValueError(f"controller {spec!r}: no module named {error.name!r} (is it on "
+                             f"PYTHONPATH or installed?)") from None
+        raise ControllerError(f"controller {spec!r}: importing {module_name} raised "
+                              f"ModuleNotFoundError: {error}") from error
+    except Exception as error:  # the user's module ran and failed: their error, not usage
+        raise ControllerError(f"controller {spec!r}: importing {module_name} raised "
+                              f"{type(error).__name__}: {error}") from error
     factory = getattr(module, attribute, None)
     if not callable(factory):
         raise ValueError(f"controller {spec!r}: {module_name} has no callable {attribute!r}")
 
     def make() -> Controller:
-        controller = factory()
+        try:
+            controller = factory()
+        except Exception as error:
+            raise ControllerError(f"controller {spec!r}: {attribute}() raised "
+                                  f"{type(error).__name__}: {error}") from error
         missing = [m for m in ("reset", "act") if not callable(getattr(controller, m, None))]
         if missing:
-            raise ValueError(f"controller {spec!r}: factory returned {type(controller).__name__}"
-                             f" without {' and '.join(missing)}(); see controllers.Controller")
+            raise ControllerError(f"controller {spec!r}: {attribute}() returned "
+                                  f"{type(controller).__name__} without "
+                                  f"{' and '.join(missing)}(); see controllers.Controller")
         return controller
 
     return make
@@ -106,50 +155,84 @@ class Setup:
 
     Attributes:
       scenario: the resolved config.
-      plan: the trajectory plan of scenario.task.
-      plant: the plant of scenario.sim.
+      plan: the trajectory plan of scenario.task, or None (see plan_error).
+      plan_error: why the task has no plan, when the controller runs without one.
+      plant: the plant of the scenario.
       make_controller: returns a fresh controller.
       controller: the instance reused over seeds.
     """
 
     scenario: Scenario
-    plan: Plan
+    plan: Plan | None
+    plan_error: str | None
     plant: Plant
     make_controller: Callable[[], Controller]
     controller: Controller
 
 
 def prepare(scenario: Scenario) -> Setup:
-    """Build the plant (first: a bad MJCF fails before any solve), plan, build the controller."""
-    plant = build_plant(scenario.sim, scenario.task.dt)
-    plan = plan_trajectory(scenario.task)
+    """Build the plant (first: a bad MJCF fails before any solve), plan, build the controller.
+
+    The MPC has no goal constraint, so an infeasible trajectory program does not stop it: the
+    run goes on without a reference plan and says why.
+
+    Raises:
+      TrajectoryError: no plan, for a controller that executes or tracks one.
+    """
+    plant = build_plant(scenario)
+    plan, plan_error = None, None
+    try:
+        plan = plan_trajectory(scenario.task)
+    except TrajectoryError as error:
+        if scenario.controller in NEEDS_PLAN:
+            raise
+        plan_error = str(error)
     make_controller = controller_factory(scenario, plan)
-    return Setup(scenario=scenario, plan=plan, plant=plant, make_controller=make_controller,
-                 controller=make_controller())
+    return Setup(scenario=scenario, plan=plan, plan_error=plan_error, plant=plant,
+                 make_controller=make_controller, controller=make_controller())
+
+
+def _episode(scenario: Scenario, plant: Plant, controller: Controller, seed: int) -> Episode:
+    task = scenario.task
+    per_interval = steps_per_interval(task.dt, scenario.sim.timestep)
+    weather = draw_weather(scenario.wind, task.wind_covariance, seed,
+                           n_intervals=scenario.n_intervals, steps_per_interval=per_interval,
+                           timestep=scenario.sim.timestep)
+    replan_every = scenario.replan_every or per_interval
+    noise = None
+    if scenario.sensor.noisy:
+        n_calls = scenario.n_intervals * (per_interval // replan_every)
+        noise = stream(seed, "sensor").standard_normal((n_calls, 4)) * scenario.sensor.noise_std
+    timing = Timing(delay_steps=scenario.timing.delay_steps,
+                    measured_latency=scenario.timing.latency == "measured",
+                    cpu_factor=scenario.timing.cpu_factor)
+    return run_episode(controller, plant, task, weather, replan_every=scenario.replan_every,
+                       timing=timing, sensor_noise=noise)
 
 
 def run_seed(setup: Setup, seed: int, *, twin: bool = False) -> Run:
     """One episode of a prepared configuration with wind seed `seed`.
 
-    With twin=True the analytic plant runs beside the MuJoCo one: a fresh controller from the
-    same factory, the very same wind draws.
+    With twin=True the ideal model runs beside the MuJoCo one: the analytic plant, a fresh
+    controller from the same factory, the very same weather, timing and sensor noise.
     """
-    scenario, task = setup.scenario, setup.scenario.task
+    scenario = setup.scenario
     if twin and scenario.sim.plant != "mujoco":
         raise ValueError("--twin runs the analytic model beside MuJoCo; it needs --sim mujoco")
-    disturbances = GaussianWind(task.wind_covariance, seed).draws(scenario.n_intervals)
-    episode = run_episode(setup.controller, setup.plant, task, disturbances,
-                          replan_every=scenario.replan_every)
+    episode = _episode(scenario, setup.plant, setup.controller, seed)
     twin_episode = None
     if twin:
-        analytic = build_plant(replace(scenario.sim, plant="analytic"), task.dt)
-        twin_episode = run_episode(setup.make_controller(), analytic, task, disturbances,
-                                   replan_every=scenario.replan_every)
-    return Run(scenario=scenario, seed=seed, plan=setup.plan, episode=episode, twin=twin_episode)
+        ideal = ideal_twin(scenario)
+        twin_episode = _episode(ideal, build_plant(ideal), setup.make_controller(), seed)
+    return Run(scenario=scenario, seed=seed, plan=setup.plan, episode=episode,
+               twin=twin_episode, plan_error=setup.plan_error)
 
 
 def run_scenario(scenario: Scenario, *, seed: int = 0, twin: bool = False) -> Run:
-    """Plan, build the controller and plant, draw the wind for `seed`, run one episode."""
-    if twin and scenario.sim.plant != "mujoco":
-        raise ValueError("--twin runs the analytic model beside MuJoCo; it needs --sim mujoco")
+    """Plan, build the controller and plant, draw the weather for `seed`, run one episode."""
+    if twin:
+        ideal_twin(scenario)  # refuses before anything is built
+        if scenario.sim.plant != "mujoco":
+            raise ValueError("--twin runs the analytic model beside MuJoCo; it needs --sim "
+                             "mujoco")
     return run_seed(prepare(scenario), seed, twin=twin)

@@ -27,24 +27,41 @@ def control_norms(episode: Episode) -> np.ndarray:
 
 
 def summary(episode: Episode, task: Task) -> dict:
-    """The named metrics of one episode, JSON-ready."""
+    """The named metrics of one episode, JSON-ready.
+
+    A diverged episode has no final state worth scoring: its final errors and realised cost
+    are None (null in JSON), never the numbers of whatever state MuJoCo reset to, and
+    `diverged` says where and why.
+    """
     final = episode.physics_states[-1]
     norms = control_norms(episode)
-    max_norm = float(norms.max())
+    max_norm = float(norms.max()) if len(norms) else 0.0
     solve_ms = episode.solve_times[np.isfinite(episode.solve_times)] * 1e3
     residual = np.linalg.norm(episode.model_residual, axis=1)
+    residual = residual[np.isfinite(residual)]
+    diverged = episode.divergence
+    methods = [m for m in episode.solve_methods if m]
     return {
-        "final_state": final.tolist(),
-        "final_position_error": float(np.linalg.norm(final[:2] - task.x_goal[:2])),
-        "final_state_error": float(np.linalg.norm(final - task.x_goal)),
+        "final_state": None if diverged else final.tolist(),
+        "final_position_error": None if diverged else
+        float(np.linalg.norm(final[:2] - task.x_goal[:2])),
+        "final_state_error": None if diverged else float(np.linalg.norm(final - task.x_goal)),
+        "diverged": None if diverged is None else {
+            "time": diverged.time, "physics_step": diverged.physics_step,
+            "control_step": diverged.control_step, "reason": diverged.reason},
         "max_control_norm": max_norm,
         "control_bound_violation": max(0.0, max_norm - task.a_max),
         "bound_violation_steps": int(np.count_nonzero(norms > task.a_max * (1 + BOUND_RTOL))),
-        "realised_cost": realised_cost(episode, task),
+        "realised_cost": None if diverged else realised_cost(episode, task),
         "solve_ms": _stats(solve_ms),
+        "solve_methods": {m: methods.count(m) for m in sorted(set(methods))},
+        "act_ms": _stats(episode.act_times * 1e3),
         "solver_failures": int(episode.solver_failed.sum()),
-        "model_residual": {"max": float(residual.max()),
-                           "rms": float(np.sqrt(np.mean(residual**2)))},
+        "model_residual": {"max": float(residual.max()) if len(residual) else 0.0,
+                           "rms": float(np.sqrt(np.mean(residual**2))) if len(residual)
+                           else 0.0},
+        "wait_steps": {"median": float(np.median(episode.wait_steps)),
+                       "max": int(episode.wait_steps.max())},
         "steps": len(episode.times),
         "physics_steps": len(episode.physics_controls),
     }
@@ -76,8 +93,10 @@ def report(run) -> dict:
         "seed": run.seed,
         "controller": scenario.controller,
         "config": scenario.to_dict(),
-        "plan": {"objective": plan.objective, "status": plan.status,
-                 "solve_ms": plan.solve_time * 1e3},
+        "plan": ({"objective": plan.objective, "status": plan.status,
+                  "solve_ms": plan.solve_time * 1e3} if plan is not None else
+                 {"objective": None, "status": "no feasible plan", "solve_ms": None,
+                  "error": run.plan_error}),
         **summary(run.episode, scenario.task),
         **extra,
     }

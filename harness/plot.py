@@ -30,7 +30,8 @@ def write_figure(run: Run, path: str | os.PathLike) -> Path:
     plt = require_matplotlib()
     episode, task = run.episode, run.scenario.task
     fig, (world, control) = plt.subplots(1, 2, figsize=(12, 4.8), constrained_layout=True)
-    world.plot(*run.plan.states[:, :2].T, color="0.6", lw=2, label="trajectory plan")
+    if run.plan is not None:
+        world.plot(*run.plan.states[:, :2].T, color="0.6", lw=2, label="trajectory plan")
     world.plot(*episode.physics_states[:, :2].T, color="tab:blue", lw=1.5,
                label=f"executed ({run.scenario.sim.plant})")
     world.plot(*task.x_start[:2], "ko", label="start")

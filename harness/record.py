@@ -66,11 +66,13 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
 
     # 2-D world: static references, the path at physics rate (shown as a trail up to the time
     # cursor), then what changes at each controller call: robot, arrows, MPC horizon.
-    recording.log(f"{root}/world/plan",
-                  rr.LineStrips2D(run.plan.states[None, :, :2], colors=PLANNED, radii=0.015,
-                                  labels="trajectory plan"), static=True)
+    if run.plan is not None:
+        recording.log(f"{root}/world/plan",
+                      rr.LineStrips2D(run.plan.states[None, :, :2], colors=PLANNED, radii=0.015,
+                                      labels="trajectory plan"), static=True)
+    start_label = "start" if run.plan is not None else "start (no feasible reference plan)"
     recording.log(f"{root}/world/start", rr.Points2D([task.x_start[:2]], radii=0.08,
-                                                       colors=[60, 60, 60], labels="start"),
+                                                       colors=[60, 60, 60], labels=start_label),
                   static=True)
     recording.log(f"{root}/world/goal", rr.Points2D([task.x_goal[:2]], radii=0.08,
                                                       colors=[20, 150, 20], labels="goal"),
@@ -92,10 +94,11 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
     recording.log(f"{root}/world/control", rr.Arrows2D.from_fields(colors=CONTROL, radii=0.02),
                   static=True)
     interval_starts = episode.physics_times[:-1:episode.steps_per_interval]
-    wind_force = run.scenario.sim.mass * episode.disturbances[:, 2:] / task.dt
+    shown = len(interval_starts)  # fewer than the kicks drawn when the episode diverged
+    wind_force = run.scenario.sim.mass * episode.disturbances[:shown, 2:] / task.dt
     recording.send_columns(
         f"{root}/world/wind", indexes=[rr.TimeColumn("sim_time", duration=interval_starts)],
-        columns=rr.Arrows2D.columns(origins=episode.interval_states[:-1, :2],
+        columns=rr.Arrows2D.columns(origins=episode.interval_states[:shown, :2],
                                     vectors=WIND_ARROW * wind_force))
     recording.log(f"{root}/world/wind", rr.Arrows2D.from_fields(colors=WIND, radii=0.02),
                   static=True)
@@ -124,7 +127,7 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
     recording.log(f"{root}/control/a_max", rr.SeriesLines(names="a_max", colors=LIMIT,
                                                           widths=1.5), static=True)
     # Constant over each interval: two points per interval draw the staircase exactly.
-    edges = episode.physics_times[::episode.steps_per_interval]
+    edges = episode.physics_times[::episode.steps_per_interval][:shown + 1]
     recording.send_columns(
         f"{root}/wind/force",
         indexes=[rr.TimeColumn("sim_time", duration=np.column_stack(
@@ -132,6 +135,19 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
         columns=rr.Scalars.columns(scalars=np.repeat(wind_force, 2, axis=0)))
     recording.log(f"{root}/wind/force", rr.SeriesLines(names=["F_x [N]", "F_y [N]"]),
                   static=True)
+    weather = episode.weather
+    p = len(episode.physics_controls)
+    if weather.gust is not None:
+        recording.send_columns(f"{root}/wind/gust", indexes=[held_times],
+                               columns=rr.Scalars.columns(
+                                   scalars=run.scenario.sim.mass * weather.gust[:p]))
+        recording.log(f"{root}/wind/gust", rr.SeriesLines(names=["gust F_x [N]",
+                                                                 "gust F_y [N]"]), static=True)
+    if weather.air is not None:
+        recording.send_columns(f"{root}/wind/air", indexes=[held_times],
+                               columns=rr.Scalars.columns(scalars=weather.air[:p]))
+        recording.log(f"{root}/wind/air", rr.SeriesLines(names=["air v_x [m/s]",
+                                                                "air v_y [m/s]"]), static=True)
     distance = np.linalg.norm(positions - task.x_goal[:2], axis=1)
     recording.send_columns(f"{root}/error/distance_to_goal", indexes=[sim_time],
                            columns=rr.Scalars.columns(scalars=distance))
@@ -148,6 +164,10 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
                                    run.twin_difference[:-1], axis=1)))
         recording.log(f"{root}/residual/twin", rr.SeriesLines(names="||MuJoCo - analytic||"),
                       static=True)
+    recording.send_columns(f"{root}/solve/act_ms", indexes=[call_time, call_step],
+                           columns=rr.Scalars.columns(scalars=episode.act_times * 1e3))
+    recording.log(f"{root}/solve/act_ms", rr.SeriesLines(names="controller call [ms]"),
+                  static=True)
     solved = np.isfinite(episode.solve_times)
     if solved.any():
         recording.send_columns(
@@ -171,7 +191,9 @@ def _horizons(run: Run) -> list[np.ndarray] | None:
 def _bounds(runs: list[Run]) -> rrb.VisualBounds2D:
     """One frame for every 2-D view, on everything there is to see, with a margin: compared
     runs are drawn at the same scale."""
-    points = np.vstack([np.vstack([run.episode.physics_states[:, :2], run.plan.states[:, :2],
+    points = np.vstack([np.vstack([run.episode.physics_states[:, :2],
+                                   run.episode.physics_states[:1, :2] if run.plan is None
+                                   else run.plan.states[:, :2],
                                    run.scenario.task.x_goal[None, :2]]) for run in runs])
     low, high = points.min(axis=0), points.max(axis=0)
     margin = 0.1 * max(high - low) + 0.5
@@ -183,6 +205,10 @@ def _run_views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bo
     base = _root(prefix)
     title = f"{run.scenario.name} ({run.scenario.controller}, {run.scenario.sim.plant})"
     shown = "path and plan" if _horizons(run) is None else "path, plan, MPC horizon"
+    if run.plan is None:
+        shown = shown.replace("plan", "no feasible plan", 1)
+    if run.episode.divergence is not None:
+        shown += f", DIVERGED at t={run.episode.divergence.time:.3f} s"
     # The path entity shows everything up to the time cursor (a trail); the robot, arrows and
     # the MPC horizon show their latest value, so they move with the cursor.
     trail = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
@@ -195,11 +221,12 @@ def _run_views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bo
     if compact:
         return [world, control]
     return [world, control,
-            rrb.TimeSeriesView(name="wind force [N]", origin=f"{base}/wind"),
+            rrb.TimeSeriesView(name="wind: force [N], air [m/s]", origin=f"{base}/wind"),
             rrb.TimeSeriesView(name="distance to goal [m]", origin=f"{base}/error"),
             rrb.TimeSeriesView(name="one-step model residual (and twin difference)",
                                origin=f"{base}/residual"),
-            rrb.TimeSeriesView(name="solve time [ms]", origin=f"{base}/solve")]
+            rrb.TimeSeriesView(name="controller call and solve time [ms]",
+                               origin=f"{base}/solve")]
 
 
 def blueprint(runs: list[Run], prefixes: list[str]) -> rrb.Blueprint:

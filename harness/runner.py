@@ -1,59 +1,115 @@
-"""The closed loop: a controller at control rate, a plant at physics rate."""
+"""The closed loop: a controller at control rate, a plant at physics rate.
+
+The runner owns time and measurement: it holds each control, keeps the controls that have not
+reached the actuator yet (a delay, or the controller's own compute time), and hands the
+controller the state it measures (with sensor noise when asked). The plant owns physics.
+"""
 
 from __future__ import annotations
 
+import collections
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 
-from controllers.base import Controller, Prediction, SolveStatus
+from controllers.base import Controller, Prediction, SolveInfo, SolveStatus
 from controllers.task import Task
-from harness.plants import Plant
+from harness.plants import Divergence, Plant
 from harness.plants.analytic import ZOHPropagator
+from harness.wind import Weather
 
 
 class ControllerError(RuntimeError):
-    """A controller returned something that is not a finite control of shape (2,)."""
+    """A controller raised, or returned something that is not a finite control of shape (2,),
+    or exposed a `last_solve` / `prediction` of the wrong type."""
+
+
+@dataclass(frozen=True)
+class Timing:
+    """When a control reaches the actuator (scenarios.TimingConfig, as plain values).
+
+    Attributes:
+      delay_steps: physics steps between the controller's output and the actuator.
+      measured_latency: also wait for the controller's own wall time for each call.
+      cpu_factor: scales that wall time (a slower onboard computer).
+    """
+
+    delay_steps: int = 0
+    measured_latency: bool = False
+    cpu_factor: float = 1.0
+
+
+@dataclass(frozen=True)
+class DivergenceInfo:
+    """Where an episode's physics blew up.
+
+    Attributes:
+      time: seconds at the last valid physics state.
+      physics_step: index of the last valid physics state.
+      control_step: index of the controller call whose hold diverged.
+      reason: what the plant saw (MuJoCo's own warning text, or a non-finite state).
+    """
+
+    time: float
+    physics_step: int
+    control_step: int
+    reason: str
 
 
 @dataclass(frozen=True, eq=False)
 class Episode:
     """One closed-loop run. n = number of controller calls, p = number of physics steps.
 
+    A diverged episode (divergence not None) ends at its last valid physics state: p counts
+    the valid steps, and the call whose hold diverged is the last of the n.
+
     Attributes:
       times: (n,) time of each controller call, seconds.
-      states: (n + 1, 4) measured state at each call, then the final state.
-      controls: (n, 2) the control returned at each call, held until the next one.
+      states: (n + 1, 4) true state at each call, then the final state.
+      measurements: (n, 4) what the controller was given: states plus sensor noise.
+      controls: (n, 2) the control returned at each call.
       physics_times: (p + 1,) time of each physics state.
       physics_states: (p + 1, 4) state after every physics step, physics_states[0] = x_start.
-      physics_controls: (p, 2) control held during each physics step.
+      physics_controls: (p, 2) control at the actuator during each physics step: the call's
+        control held until the next call, later by the delay and latency when there are any.
       disturbances: (n_intervals, 4) the wind kicks w_k, one per control interval dt.
+      weather: everything that blew (kicks, force gusts or air at physics rate).
       model_residual: (n, 4) plant state after each hold minus the ideal ZOH model's prediction
-        from the same state, control and wind: zero for the ideal model, and whatever physics
-        the planning model lacks for MuJoCo.
+        from the same true state, the call's control and the same kicks and force gusts: zero
+        for the ideal model, and whatever physics (or timing) the planning model lacks for
+        MuJoCo. NaN for a hold that diverged.
       solve_times: (n,) seconds reported by the controller's last_solve, NaN when none.
+      solve_methods: (n,) the solver path the controller reported (last_solve.method), or "".
       act_times: (n,) wall time of each controller call, seconds.
+      wait_steps: (n,) physics steps each control waited before reaching the actuator.
       solver_failed: (n,) True where the controller reported a failed solve (fallback acted).
       predictions: (n,) the controller's Prediction at each call, or None.
       steps_per_interval: physics steps per control interval dt.
       replan_every: physics steps between controller calls.
+      divergence: where the physics blew up, or None.
     """
 
     times: np.ndarray
     states: np.ndarray
+    measurements: np.ndarray
     controls: np.ndarray
     physics_times: np.ndarray
     physics_states: np.ndarray
     physics_controls: np.ndarray
     disturbances: np.ndarray
+    weather: Weather
     model_residual: np.ndarray
     solve_times: np.ndarray
+    solve_methods: tuple[str, ...]
     act_times: np.ndarray
+    wait_steps: np.ndarray
     solver_failed: np.ndarray
     predictions: tuple[Prediction | None, ...]
     steps_per_interval: int
     replan_every: int
+    divergence: DivergenceInfo | None = None
 
     @property
     def interval_states(self) -> np.ndarray:
@@ -62,24 +118,29 @@ class Episode:
 
     @property
     def interval_controls(self) -> np.ndarray:
-        """(n_intervals, 2) control applied at the start of each interval k dt."""
+        """(n_intervals, 2) control at the actuator at the start of each interval k dt."""
         return self.physics_controls[:: self.steps_per_interval]
 
 
-def run_episode(controller: Controller, plant: Plant, task: Task, disturbances: np.ndarray,
-                *, replan_every: int | None = None) -> Episode:
-    """Run one episode of len(disturbances) control intervals from task.x_start.
+def run_episode(controller: Controller, plant: Plant, task: Task, weather: Weather | np.ndarray,
+                *, replan_every: int | None = None, timing: Timing = Timing(),
+                sensor_noise: np.ndarray | None = None) -> Episode:
+    """Run one episode of len(weather.kicks) control intervals from task.x_start.
 
     Args:
       controller: reset with `task`, then called every `replan_every` physics steps.
       plant: reset to task.x_start; must step at a timestep dividing task.dt.
       task: the problem; its dt is the control interval the wind and the model use.
-      disturbances: (n_intervals, 4) the kicks w_k from the harness's wind.
+      weather: the episode's disturbances (an (n_intervals, 4) array is kicks alone).
       replan_every: physics steps between controller calls (default: one call per dt); must
         divide the interval so that every hold lies inside one wind interval.
+      timing: delay and compute latency between the controller and the actuator.
+      sensor_noise: (n_calls, 4) added to the true state the controller measures, or None.
     """
-    disturbances = np.asarray(disturbances, dtype=float)
-    n_intervals = len(disturbances)
+    if not isinstance(weather, Weather):
+        weather = Weather(kicks=np.asarray(weather, dtype=float))
+    kicks = weather.kicks
+    n_intervals = len(kicks)
     per_interval = plant.steps_per_interval
     replan_every = per_interval if replan_every is None else int(replan_every)
     if replan_every < 1 or per_interval % replan_every:
@@ -89,65 +150,160 @@ def run_episode(controller: Controller, plant: Plant, task: Task, disturbances: 
     n_calls = n_intervals * holds
     n_physics = n_intervals * per_interval
     h = plant.timestep
-    ideal = ZOHPropagator(h, task.dt)
+    for name in ("gust", "air"):
+        values = getattr(weather, name)
+        if values is not None and values.shape != (n_physics, 2):
+            raise ValueError(f"weather.{name} must be ({n_physics}, 2), got {values.shape}")
+    if sensor_noise is not None and sensor_noise.shape != (n_calls, 4):
+        raise ValueError(f"sensor_noise must be ({n_calls}, 4), got {sensor_noise.shape}")
+    immediate = timing.delay_steps == 0 and not timing.measured_latency
 
     states = np.empty((n_calls + 1, 4))
+    measurements = np.empty((n_calls, 4))
     controls = np.empty((n_calls, 2))
     physics_states = np.empty((n_physics + 1, 4))
-    residual = np.empty((n_calls, 4))
+    physics_controls = np.empty((n_physics, 2))
     solve_times = np.full(n_calls, np.nan)
+    methods = [""] * n_calls
     act_times = np.empty(n_calls)
+    wait_steps = np.zeros(n_calls, dtype=int)
     failed = np.zeros(n_calls, dtype=bool)
     predictions: list[Prediction | None] = []
+    divergence = None
+    # Controls on their way to the actuator: (physics step they arrive at, control).
+    pending: collections.deque[tuple[int, np.ndarray]] = collections.deque()
+    at_actuator = np.zeros(2)  # nothing arrives before the first control: zero thrust
+    last_arrival = 0
+    noise = np.zeros((n_calls, 4)) if sensor_noise is None else sensor_noise
 
-    controller.reset(task)
+    _call(controller, "reset", 0.0, task)
     plant.reset(task.x_start)
-    physics_states[0] = plant.state()
-    for k in range(n_intervals):
-        w = disturbances[k]
-        for j in range(holds):
-            i = k * holds + j
-            x = plant.state()
-            t = i * replan_every * h
-            started = time.perf_counter()
-            u = controller.act(t, x.copy())
-            act_times[i] = time.perf_counter() - started
-            u = _checked_control(u, t)
-            solve = getattr(controller, "last_solve", None)
-            if solve is not None:
-                solve_times[i] = solve.solve_time
-                failed[i] = solve.status is not SolveStatus.SOLVED
-            predictions.append(getattr(controller, "prediction", None))
-            held = plant.advance(u, w, replan_every)
-            physics_states[1 + i * replan_every: 1 + (i + 1) * replan_every] = held
-            residual[i] = held[-1] - ideal.final(x, u, w, replan_every, j == holds - 1)
-            states[i], controls[i] = x, u
-    states[-1] = plant.state()
+    physics_states[0] = x = plant.state()
+    done = 0  # calls completed
+    for i in range(n_calls):
+        k, j = divmod(i, holds)
+        step = i * replan_every  # physics step at which this call is made
+        t = step * h
+        measured = x + noise[i]
+        started = time.perf_counter()
+        u = _call(controller, "act", t, t, measured.copy())
+        act_times[i] = elapsed = time.perf_counter() - started
+        u = _checked_control(u, t)
+        solve = getattr(controller, "last_solve", None)
+        prediction = getattr(controller, "prediction", None)
+        _check_optional(solve, prediction, t)
+        if solve is not None:
+            solve_times[i] = solve.solve_time
+            methods[i] = getattr(solve, "method", "")
+            failed[i] = solve.status is not SolveStatus.SOLVED
+        predictions.append(prediction)
+        states[i], measurements[i], controls[i] = x, measured, u
+        segments = [(step, step + replan_every, u)]
+        if not immediate:
+            wait = timing.delay_steps
+            if timing.measured_latency:
+                wait += math.ceil(timing.cpu_factor * elapsed / h)
+            # A control never overtakes an earlier one: the actuator takes them in order.
+            last_arrival = max(step + wait, last_arrival)
+            wait_steps[i] = last_arrival - step
+            pending.append((last_arrival, u))
+            segments = []
+            begin, end = step, step + replan_every
+            while begin < end:
+                while pending and pending[0][0] <= begin:
+                    at_actuator = pending.popleft()[1]
+                stop = min(end, pending[0][0]) if pending else end
+                segments.append((begin, stop, at_actuator))
+                begin = stop
+        try:
+            for begin, stop, applied in segments:
+                held = plant.advance(
+                    applied, kicks[k], stop - begin,
+                    gust=None if weather.gust is None else weather.gust[begin:stop],
+                    air=None if weather.air is None else weather.air[begin:stop])
+                physics_states[1 + begin:1 + stop] = held
+                physics_controls[begin:stop] = applied
+        except Divergence as error:
+            last = begin + len(error.valid)
+            physics_states[1 + begin:1 + last] = error.valid
+            physics_controls[begin:last] = applied
+            divergence = DivergenceInfo(time=last * h, physics_step=last, control_step=i,
+                                        reason=error.reason)
+            done = i + 1
+            n_physics = last
+            x = physics_states[last]
+            break
+        x = plant.state()
+        done = i + 1
+    states[done] = x
+
+    # The ideal model's one-hold prediction for every call at once (one matmul, not n).
+    ideal = ZOHPropagator(h, task.dt)
+    phi, gamma, impulse = ideal.powers(replan_every)
+    predicted = states[:done] @ phi[-1].T + controls[:done] @ gamma[-1].T
+    ends = (np.arange(done) % holds) == holds - 1
+    predicted[ends] += kicks[np.arange(done)[ends] // holds]
+    if weather.gust is not None:
+        complete = done if divergence is None else done - 1
+        pushes = weather.gust[:complete * replan_every].reshape(complete, replan_every, 2)
+        predicted[:complete] += np.einsum("irc,kic->kr", impulse[::-1], pushes)
+    residual = states[1:done + 1] - predicted
+    if divergence is not None:
+        residual[-1] = np.nan
     return Episode(
-        times=np.arange(n_calls) * replan_every * h,
-        states=states,
-        controls=controls,
+        times=np.arange(done) * replan_every * h,
+        states=states[:done + 1],
+        measurements=measurements[:done],
+        controls=controls[:done],
         physics_times=np.arange(n_physics + 1) * h,
-        physics_states=physics_states,
-        physics_controls=np.repeat(controls, replan_every, axis=0),
-        disturbances=disturbances,
+        physics_states=physics_states[:n_physics + 1],
+        physics_controls=physics_controls[:n_physics],
+        disturbances=kicks,
+        weather=weather,
         model_residual=residual,
-        solve_times=solve_times,
-        act_times=act_times,
-        solver_failed=failed,
+        solve_times=solve_times[:done],
+        solve_methods=tuple(methods[:done]),
+        act_times=act_times[:done],
+        wait_steps=wait_steps[:done],
+        solver_failed=failed[:done],
         predictions=tuple(predictions),
         steps_per_interval=per_interval,
         replan_every=replan_every,
+        divergence=divergence,
     )
+
+
+def _call(controller, method: str, t: float, *args):
+    """controller.method(*args), any exception it raises turned into a ControllerError that
+    names the controller, the call and the time."""
+    try:
+        return getattr(controller, method)(*args)
+    except Exception as error:  # a user's controller may raise anything: report, don't crash
+        detail = " ".join(str(error).split()) or "(no message)"
+        raise ControllerError(f"{type(controller).__name__}.{method}() raised "
+                              f"{type(error).__name__} at t={t:.3f} s: {detail}") from error
+
+
+def _check_optional(solve, prediction, t: float) -> None:
+    if solve is not None and not isinstance(solve, SolveInfo):
+        raise ControllerError(f"controller's last_solve at t={t:.3f} s is a "
+                              f"{type(solve).__name__}, expected controllers.SolveInfo or None")
+    if prediction is not None and not isinstance(prediction, Prediction):
+        raise ControllerError(f"controller's prediction at t={t:.3f} s is a "
+                              f"{type(prediction).__name__}, expected controllers.Prediction "
+                              f"or None")
 
 
 def _checked_control(u, t: float) -> np.ndarray:
     try:
-        u = np.asarray(u, dtype=float).reshape(-1)
+        array = np.asarray(u)
+        if array.dtype.kind not in "iuf":  # complex, object, text, bool: not a control
+            raise TypeError
+        array = array.astype(float)
     except (TypeError, ValueError):
         raise ControllerError(f"controller returned {u!r} at t={t:.3f} s, "
                               f"expected a control of shape (2,)") from None
-    if u.shape != (2,) or not np.all(np.isfinite(u)):
-        raise ControllerError(f"controller returned {u.tolist()} at t={t:.3f} s, "
-                              f"expected 2 finite numbers")
-    return u
+    if array.shape != (2,) or not np.all(np.isfinite(array)):
+        raise ControllerError(f"controller returned {array.tolist()} at t={t:.3f} s, "
+                              f"expected 2 finite numbers of shape (2,)")
+    return array

@@ -21,7 +21,35 @@ from controllers.task import Task
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 PLANTS = ("mujoco", "analytic")
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
-BUILTIN_CONTROLLERS = ("open-loop", "mpc")
+BUILTIN_CONTROLLERS = ("open-loop", "tvlqr", "mpc")
+GUSTS = ("none", "force", "air")
+LATENCIES = ("none", "measured")
+# Air at 20 degC and sea level: what wind.gusts="air" blows through unless told otherwise.
+AIR_DENSITY = 1.204  # kg/m^3
+AIR_VISCOSITY = 1.81e-5  # Pa s
+
+
+def _number(key: str, value: Any, *, low: float = 0.0, strict: bool = True) -> float:
+    """A finite number > low (>= low when not strict), as float; the message names the key."""
+    ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
+          and np.isfinite(value) and (value > low if strict else value >= low))
+    if not ok:
+        raise ValueError(f"{key} must be a finite number {'>' if strict else '>='} {low:g}, "
+                         f"got {value!r}")
+    return float(value)
+
+
+def _pair(key: str, value: Any, *, non_negative: bool = False) -> tuple[float, float]:
+    """A number (both axes) or two numbers, finite, as a tuple of floats."""
+    array = np.asarray(value, dtype=object)
+    if array.ndim == 0:
+        array = np.array([value, value], dtype=object)
+    if array.shape != (2,) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                      and np.isfinite(v) for v in array):
+        raise ValueError(f"{key} must be a number or a list of 2 finite numbers, got {value!r}")
+    if non_negative and min(array) < 0:
+        raise ValueError(f"{key} must be >= 0, got {value!r}")
+    return float(array[0]), float(array[1])
 
 
 @dataclass(frozen=True)
@@ -34,7 +62,13 @@ class SimConfig:
       integrator: MuJoCo integrator, one of INTEGRATORS (RK4 reproduces the ZOH model exactly).
       timestep: physics timestep in seconds; must divide the task's dt.
       mass: kg the harness assumes when it turns accelerations into forces (ctrl = mass * u,
-        wind force = mass * w / dt); the model's own mass may differ (plant mismatch).
+        wind force = mass * w / dt): the mass the controllers plan with.
+      mass_scale: the body's true mass (and inertia) is mass_scale times the file's: a payload
+        the planner does not know about. MuJoCo only.
+      actuator_tau: time constant [s] of a first-order lag between command and thrust, made by
+        MuJoCo's own actuator dynamics (dyntype="filter"); 0 is no lag. MuJoCo only.
+      thrust_scale: the thrust is thrust_scale times the commanded force (a gain error).
+        MuJoCo only.
     """
 
     plant: str = "mujoco"
@@ -42,6 +76,9 @@ class SimConfig:
     integrator: str = "rk4"
     timestep: float = 0.001
     mass: float = 1.0
+    mass_scale: float = 1.0
+    actuator_tau: float = 0.0
+    thrust_scale: float = 1.0
 
     def __post_init__(self):
         if self.plant not in PLANTS:
@@ -49,10 +86,15 @@ class SimConfig:
         if self.integrator not in INTEGRATORS:
             raise ValueError(f"sim.integrator must be one of {', '.join(INTEGRATORS)}, "
                              f"got {self.integrator!r}")
-        for name in ("timestep", "mass"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
-                raise ValueError(f"sim.{name} must be a finite number > 0, got {value!r}")
+        for name in ("timestep", "mass", "mass_scale", "thrust_scale"):
+            _number(f"sim.{name}", getattr(self, name))
+        _number("sim.actuator_tau", self.actuator_tau, strict=False)
+
+    def plant_physics(self) -> list[str]:
+        """The keys set to physics the planning model lacks (what the analytic plant refuses)."""
+        return [f"sim.{name}={getattr(self, name):g}" for name, ideal in
+                (("mass_scale", 1.0), ("actuator_tau", 0.0), ("thrust_scale", 1.0))
+                if getattr(self, name) != ideal]
 
     @property
     def model_path(self) -> Path:
@@ -63,17 +105,114 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class WindConfig:
+    """Correlated wind, beside the seed's white kicks (task.wind_covariance, which stay).
+
+    The wind is an Ornstein-Uhlenbeck process per axis, mean + gusts with standard deviation
+    `std` and correlation time `tau`, sampled exactly at every physics step (harness.wind).
+
+    Attributes:
+      gusts: "none" (default); "force": the process is an acceleration [m/s^2] applied as the
+        force sim.mass * g on the body (both plants); "air": the process is the air velocity
+        [m/s], and MuJoCo's fluid model (opt.wind, opt.density, opt.viscosity) turns the
+        velocity of the body relative to the air into drag, so the robot's own motion meets
+        drag too (MuJoCo only).
+      mean: steady part, a number or [x, y] (m/s^2 for force, m/s for air).
+      std: gust standard deviation per axis, a number or [x, y], >= 0.
+      tau: correlation time [s] > 0. As tau -> 0 with std^2 tau fixed, force gusts become
+        white: the velocity they add over an interval dt has variance 2 std^2 tau dt, the
+        seed's kicks of variance s^2 when std^2 tau = s^2 / (2 dt) (0.5 for the seed's).
+      density, viscosity: of the medium for "air" (default air at 20 degC).
+    """
+
+    gusts: str = "none"
+    mean: Any = (0.0, 0.0)
+    std: Any = (0.0, 0.0)
+    tau: float = 1.0
+    density: float = AIR_DENSITY
+    viscosity: float = AIR_VISCOSITY
+
+    def __post_init__(self):
+        if self.gusts not in GUSTS:
+            raise ValueError(f"wind.gusts must be one of {', '.join(GUSTS)}, got {self.gusts!r}")
+        object.__setattr__(self, "mean", _pair("wind.mean", self.mean))
+        object.__setattr__(self, "std", _pair("wind.std", self.std, non_negative=True))
+        _number("wind.tau", self.tau)
+        _number("wind.density", self.density, strict=False)
+        _number("wind.viscosity", self.viscosity, strict=False)
+
+
+@dataclass(frozen=True)
+class TimingConfig:
+    """When the controller's output reaches the actuator (the runner owns time).
+
+    Attributes:
+      delay_steps: a pure delay of n physics steps between the controller's output and the
+        actuator (communication, driver); the actuator holds zero until the first one arrives.
+      latency: "none", or "measured": each control is applied only after the controller's own
+        wall time for it (times cpu_factor, rounded up to physics steps), the previous control
+        held meanwhile. Measured latency makes a run depend on the machine: not reproducible.
+      cpu_factor: how much slower the onboard computer is than this one (latency="measured").
+    """
+
+    delay_steps: int = 0
+    latency: str = "none"
+    cpu_factor: float = 1.0
+
+    def __post_init__(self):
+        if isinstance(self.delay_steps, bool) or not isinstance(self.delay_steps, int) \
+                or self.delay_steps < 0:
+            raise ValueError(f"timing.delay_steps must be an integer >= 0, "
+                             f"got {self.delay_steps!r}")
+        if self.latency not in LATENCIES:
+            raise ValueError(f"timing.latency must be one of {', '.join(LATENCIES)}, "
+                             f"got {self.latency!r}")
+        _number("timing.cpu_factor", self.cpu_factor)
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    """What the controller measures (the runner owns it).
+
+    Attributes:
+      noise_std: standard deviation of independent Gaussian noise on each measured component
+        [px, py, vx, vy] (a number for all four, or 4 numbers); 0 is a perfect measurement.
+        Drawn from its own stream of the seed, so it never changes the wind.
+    """
+
+    noise_std: Any = 0.0
+
+    def __post_init__(self):
+        array = np.asarray(self.noise_std, dtype=object)
+        values = [self.noise_std] * 4 if array.ndim == 0 else list(array.reshape(-1))
+        if (array.ndim > 1 or len(values) != 4
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                           and np.isfinite(v) and v >= 0 for v in values)):
+            raise ValueError(f"sensor.noise_std must be a number or 4 numbers >= 0 "
+                             f"([px, py, vx, vy]), got {self.noise_std!r}")
+        object.__setattr__(self, "noise_std", tuple(float(v) for v in values))
+
+    @property
+    def noisy(self) -> bool:
+        return any(self.noise_std)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """Everything one run needs but the wind seed.
 
     Attributes:
       name, description: shown by `list` and `show`.
       task: the problem (start, goal, bounds, weights, dt, wind covariance).
-      controller: "open-loop" (execute the trajectory plan), "mpc" (the seed's MPC, options in
-        `mpc`), or "module:factory" for a user's controller, `factory()` returning an object
-        with reset(task) and act(t, x).
+      controller: "open-loop" (execute the trajectory plan), "tvlqr" (track the plan with
+        time-varying LQR feedback), "mpc" (the seed's MPC, options in `mpc`), or
+        "module:factory" for a user's controller, `factory()` returning an object with
+        reset(task) and act(t, x).
       mpc: options of the "mpc" controller.
       sim: the plant.
+      wind: correlated wind (gusts as force, or air through MuJoCo's fluid model).
+      timing: delay and compute latency between the controller and the actuator.
+      sensor: noise on what the controller measures.
       steps: control intervals to run; None means K + 1, the length of the plan.
       replan_every: physics steps between controller calls; None means once per dt. The
         controller still plans on the dt model; the harness holds its control in between.
@@ -85,6 +224,9 @@ class Scenario:
     controller: str = "open-loop"
     mpc: MPCConfig = field(default_factory=MPCConfig)
     sim: SimConfig = field(default_factory=SimConfig)
+    wind: WindConfig = field(default_factory=WindConfig)
+    timing: TimingConfig = field(default_factory=TimingConfig)
+    sensor: SensorConfig = field(default_factory=SensorConfig)
     steps: int | None = None
     replan_every: int | None = None
 
@@ -97,6 +239,21 @@ class Scenario:
             if value is not None and (isinstance(value, bool) or not isinstance(value, int)
                                       or value < 1):
                 raise ValueError(f"{name} must be an integer >= 1 or null, got {value!r}")
+
+    def check(self) -> Scenario:
+        """Checks across sections (done once all overrides are in, not per key).
+
+        Raises:
+          ValueError: the analytic plant asked for physics it does not have.
+        """
+        if self.sim.plant == "analytic":
+            wanted = self.sim.plant_physics()
+            if self.wind.gusts == "air":
+                wanted.insert(0, "wind.gusts=air (aerodynamics)")
+            if wanted:
+                raise ValueError(f"sim.plant=analytic is the ideal planning model and cannot do "
+                                 f"{', '.join(wanted)}; use sim.plant=mujoco")
+        return self
 
     @property
     def n_intervals(self) -> int:
@@ -145,11 +302,93 @@ def _mpc_nominal() -> Scenario:
         controller="mpc")
 
 
+def _tvlqr_wind() -> Scenario:
+    return Scenario(
+        name="tvlqr-wind",
+        description="The plan tracked by time-varying LQR feedback in the seed's wind",
+        controller="tvlqr")
+
+
+# The physics the planning model lacks, each on its own, at values a ~1 kg free-flyer meets.
+# Kicks stay the seed's where the effect is not itself a wind.
+
+def _mpc_air() -> Scenario:
+    # A light breeze (Beaufort 2: 1.6-3.3 m/s) of 2.5 m/s with gusts of 1 m/s (turbulence
+    # intensity 40 %, near the ground) over 2 s, on the 0.6 m body of point_mass_air.xml:
+    # drag 1/2 rho A v^2 = 1.35 N steady, ~1.1 N per m/s of gust (see that file).
+    return Scenario(
+        name="mpc-air",
+        description="MPC in a 2.5 m/s breeze with gusts, as air through MuJoCo's fluid model "
+                    "(drag on the robot's own motion too)",
+        task=Task(wind_covariance=_NO_WIND), controller="mpc",
+        sim=SimConfig(model="point_mass_air.xml"),
+        wind=WindConfig(gusts="air", mean=(2.0, 1.5), std=(1.0, 1.0), tau=2.0))
+
+
+def _mpc_gusts() -> Scenario:
+    # Correlated force: 0.8 m/s^2 (40 % of a_max, so a gust can be rejected) over 1 s.
+    return Scenario(
+        name="mpc-gusts",
+        description="MPC in correlated gusts applied as force (Ornstein-Uhlenbeck, 0.8 m/s^2, "
+                    "1 s), no drag",
+        task=Task(wind_covariance=_NO_WIND), controller="mpc",
+        wind=WindConfig(gusts="force", std=(0.8, 0.8), tau=1.0))
+
+
+def _mpc_lag() -> Scenario:
+    # Propeller or fan thrusters spin up in 30-100 ms (motor and ESC time constant).
+    return Scenario(
+        name="mpc-lag",
+        description="MPC in the seed's wind with thrusters that lag (first order, 50 ms)",
+        controller="mpc", sim=SimConfig(actuator_tau=0.05))
+
+
+def _mpc_delay() -> Scenario:
+    # A radio link plus a motor driver: 10-30 ms end to end.
+    return Scenario(
+        name="mpc-delay",
+        description="MPC in the seed's wind with a 20 ms delay between command and actuator",
+        controller="mpc", timing=TimingConfig(delay_steps=20))
+
+
+def _mpc_latency() -> Scenario:
+    # An embedded ARM core runs these small dense solves ~20x slower than this x86 core.
+    return Scenario(
+        name="mpc-latency",
+        description="MPC in the seed's wind, each control applied after its own solve time "
+                    "x 20 (a slow onboard computer)",
+        controller="mpc", timing=TimingConfig(latency="measured", cpu_factor=20.0))
+
+
+def _mpc_noise() -> Scenario:
+    # Onboard visual localisation: ~2 cm in position, ~5 cm/s in velocity.
+    return Scenario(
+        name="mpc-noise",
+        description="MPC in the seed's wind measuring its state with noise (2 cm, 5 cm/s)",
+        controller="mpc", sensor=SensorConfig(noise_std=(0.02, 0.02, 0.05, 0.05)))
+
+
+def _mpc_heavy() -> Scenario:
+    # An unmodelled 300 g payload on the 1 kg robot.
+    return Scenario(
+        name="mpc-heavy",
+        description="MPC in the seed's wind on a robot 30 % heavier than it plans for",
+        controller="mpc", sim=SimConfig(mass_scale=1.3))
+
+
 _REGISTRY = {
     "lqr-nominal": _lqr_nominal,
     "lqr-wind": _lqr_wind,
     "mpc-wind": _mpc_wind,
     "mpc-nominal": _mpc_nominal,
+    "tvlqr-wind": _tvlqr_wind,
+    "mpc-air": _mpc_air,
+    "mpc-gusts": _mpc_gusts,
+    "mpc-lag": _mpc_lag,
+    "mpc-delay": _mpc_delay,
+    "mpc-latency": _mpc_latency,
+    "mpc-noise": _mpc_noise,
+    "mpc-heavy": _mpc_heavy,
 }
 
 
@@ -209,7 +448,7 @@ def with_overrides(scenario: Scenario, assignments: list[str]) -> Scenario:
             message = str(error)
             raise ValueError(message if message.startswith(key) else f"{key}: {message}") \
                 from None
-    return scenario
+    return scenario.check()
 
 
 def _field_type(obj: Any, name: str) -> Any:

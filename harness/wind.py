@@ -1,12 +1,31 @@
-"""Seeded disturbance models, owned by the harness and shared by every plant.
+"""Seeded disturbances, drawn whole before an episode and shared by every plant.
 
-A wind draws from its own numpy Generator, so one seed is one weather on every plant and for
-every controller: that is what makes a twin run or a paired comparison paired.
+Disturbances are data: (parameters, seed) -> arrays at the rate each lives at (one kick per
+control interval, one gust value per physics step). Plants consume slices; nothing calls a
+random generator during physics, which keeps paired seeds paired and campaigns bit-for-bit
+deterministic on any number of workers.
+
+Random streams: the seed's kicks draw from numpy.random.default_rng(seed), as they always
+have (so every existing figure keeps its values); every other source draws from its own child
+of numpy.random.SeedSequence(seed).spawn(len(STREAMS)), so adding gusts or sensor noise never
+changes the kicks, and one never changes another.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
+from scipy.signal import lfilter
+
+# Child streams of SeedSequence(seed), by index. Append only: an index never changes meaning.
+STREAMS = ("gusts", "sensor")
+
+
+def stream(seed: int, name: str) -> np.random.Generator:
+    """The generator of the named child stream of `seed`."""
+    return np.random.default_rng(np.random.SeedSequence(seed).spawn(len(STREAMS))[
+        STREAMS.index(name)])
 
 
 class GaussianWind:
@@ -29,3 +48,61 @@ class GaussianWind:
         """w_0 .. w_{n-1}: (n_intervals, 4), the same array for the same seed and n."""
         rng = np.random.default_rng(self.seed)
         return rng.standard_normal((n_intervals, self._root.shape[1])) @ self._root.T
+
+
+def ornstein_uhlenbeck(rng: np.random.Generator, *, n_steps: int, timestep: float,
+                       mean: np.ndarray, std: np.ndarray, tau: float) -> np.ndarray:
+    """A stationary Ornstein-Uhlenbeck process per axis, sampled exactly every timestep.
+
+    dg = -(g - mean) / tau dt + std sqrt(2 / tau) dW has the stationary law N(mean, std^2) and
+    autocorrelation exp(-|s| / tau); its exact discretisation over h is
+    g_{j+1} - mean = phi (g_j - mean) + std sqrt(1 - phi^2) xi_j with phi = exp(-h / tau), and
+    g_0 is drawn from the stationary law, so every sample has the stated mean and std.
+
+    Returns:
+      (n_steps, 2) the value held over each physics step.
+    """
+    mean = np.asarray(mean, dtype=float)
+    std = np.asarray(std, dtype=float)
+    phi = np.exp(-timestep / tau)
+    noise = rng.standard_normal((n_steps, 2))
+    noise[1:] *= np.sqrt(-np.expm1(-2 * timestep / tau))  # 1 - phi^2 without cancellation
+    # The recursion is a first-order IIR filter: scipy.signal.lfilter runs it in C.
+    deviation = lfilter([1.0], [1.0, -phi], noise, axis=0)
+    return mean + std * deviation
+
+
+@dataclass(frozen=True, eq=False)
+class Weather:
+    """Everything that blows on one episode, drawn before it runs.
+
+    Attributes:
+      kicks: (n_intervals, 4) the seed's velocity kicks w_k, one per control interval dt.
+      gust: (n_physics, 2) force per unit of the harness's mass [m/s^2] held over each physics
+        step (wind.gusts="force"), or None.
+      air: (n_physics, 2) air velocity [m/s] over each physics step (wind.gusts="air"), or None.
+    """
+
+    kicks: np.ndarray
+    gust: np.ndarray | None = None
+    air: np.ndarray | None = None
+
+
+def draw_weather(wind, covariance: np.ndarray, seed: int, *, n_intervals: int,
+                 steps_per_interval: int, timestep: float) -> Weather:
+    """The weather of one episode.
+
+    Args:
+      wind: a harness.scenarios.WindConfig (gusts, mean, std, tau).
+      covariance: (4, 4) the kicks' covariance (task.wind_covariance).
+      seed: the run's seed; the kicks and the gusts come from their own streams of it.
+    """
+    kicks = GaussianWind(covariance, seed).draws(n_intervals)
+    if wind.gusts == "none":
+        return Weather(kicks=kicks)
+    values = ornstein_uhlenbeck(stream(seed, "gusts"), n_steps=n_intervals * steps_per_interval,
+                                timestep=timestep, mean=wind.mean, std=wind.std, tau=wind.tau)
+    values.flags.writeable = False
+    if wind.gusts == "force":
+        return Weather(kicks=kicks, gust=values)
+    return Weather(kicks=kicks, air=values)

@@ -24,7 +24,9 @@ def test_without_wind_the_plan_ends_at_the_goal(task, plan):
     assert np.abs(episode.physics_states[-1] - task.x_goal).max() <= 1e-6
     # The physics-rate samples of the ideal model pass through the plan at every interval.
     np.testing.assert_allclose(episode.interval_states, plan.states, atol=1e-9)
-    np.testing.assert_array_equal(episode.model_residual, 0)
+    # The runner predicts all holds in one matmul, the plant one at a time: the same sums in
+    # another order, so zero to rounding, 4 terms of |x| <= 5 at 1.1e-16 each: < 3e-15.
+    np.testing.assert_allclose(episode.model_residual, 0, rtol=0, atol=3e-15)
 
 
 def test_episode_shapes(task, plan):

@@ -94,7 +94,8 @@ def test_same_wind_same_velocities_and_the_documented_position_offset(task, plan
         # The one-step residual is that same in-interval push, and nothing else.
         np.testing.assert_allclose(physics.model_residual[:, :2], task.dt / 2 * w[:, 2:],
                                    rtol=0, atol=ROUNDING)
-        np.testing.assert_allclose(ideal.model_residual, 0, atol=0)
+        # Zero to the rounding of the runner's bulk prediction (see test_analytic_runner).
+        np.testing.assert_allclose(ideal.model_residual, 0, rtol=0, atol=3e-15)
 
 
 def test_mass_turns_accelerations_into_forces(task, plan, tmp_path):

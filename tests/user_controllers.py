@@ -79,3 +79,74 @@ class Shrinking(Brake):
 
 def make_shrinking():
     return Shrinking()
+
+
+class Raising(Brake):
+    """Raises from act after half a second (a user's bug)."""
+
+    def act(self, t, x):
+        if t >= 0.5:
+            raise ValueError("matrix not positive definite")
+        return super().act(t, x)
+
+
+def make_raising():
+    return Raising()
+
+
+class RaisingReset(Brake):
+    def reset(self, task):
+        raise KeyError("gains")
+
+
+def make_raising_reset():
+    return RaisingReset()
+
+
+def make_failing_factory():
+    raise RuntimeError("no licence for the solver")
+
+
+class BadSolve(Brake):
+    """Exposes a last_solve that is not a SolveInfo."""
+
+    last_solve = "solved in 3 ms"
+
+
+def make_bad_solve():
+    return BadSolve()
+
+
+class Complex(Brake):
+    def act(self, t, x):
+        return np.array([1 + 1j, 0])
+
+
+def make_complex():
+    return Complex()
+
+
+class Column(Brake):
+    """Returns the control as a (2, 1) column."""
+
+    def act(self, t, x):
+        return super().act(t, x).reshape(2, 1)
+
+
+def make_column():
+    return Column()
+
+
+class Overshoot:
+    """Pushes at 1.005 a_max toward the goal: 0.5 % over the bound, at every step."""
+
+    def reset(self, task):
+        self.a_max, self.goal = task.a_max, task.x_goal
+
+    def act(self, t, x):
+        direction = self.goal[:2] - x[:2]
+        return 1.005 * self.a_max * direction / max(np.linalg.norm(direction), 1e-9)
+
+
+def make_overshoot():
+    return Overshoot()

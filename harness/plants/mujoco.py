@@ -8,6 +8,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from harness.plants import Divergence, check_finite
 from harness.plants.analytic import steps_per_interval
 
 INTEGRATORS = {
@@ -28,8 +29,28 @@ class ModelError(ValueError):
     """An MJCF file that is missing, invalid, or lacks what the harness drives."""
 
 
-def load_model(path: str | Path, *, timestep: float, integrator: str) -> mujoco.MjModel:
+def _warning(message: str) -> None:
+    """MuJoCo's warnings come here instead of stdout and a MUJOCO_LOG.TXT in the working
+    directory: the plant reports them as a Divergence, in the harness's own words."""
+    global _last_warning
+    # The harness says when (physics time, step); MuJoCo's "Time = " is after its reset.
+    _last_warning = " ".join(message.split()).split(" Time = ")[0]
+
+
+_last_warning = ""
+mujoco.set_mju_user_warning(_warning)
+# The warnings that mean the state is no longer physics: MuJoCo resets (or zeroes the control).
+_INSTABILITY = [mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+                mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADCTRL]
+
+
+def load_model(path: str | Path, *, timestep: float, integrator: str,
+               actuator_tau: float = 0.0) -> mujoco.MjModel:
     """Load an MJCF and set the physics options the config asks for.
+
+    actuator_tau > 0 turns every actuator into a first-order filter (MuJoCo's
+    dyntype="filter", dynprm[0] = tau), which adds activation states (model.na) that the
+    planner does not have; this needs the model spec, so the file is edited before compiling.
 
     Raises:
       ModelError: the file is missing or invalid; the message names the file.
@@ -38,7 +59,12 @@ def load_model(path: str | Path, *, timestep: float, integrator: str) -> mujoco.
     if not path.is_file():
         raise ModelError(f"{path}: no such MJCF file")
     try:
-        model = mujoco.MjModel.from_xml_path(str(path))
+        spec = mujoco.MjSpec.from_file(str(path))
+        if actuator_tau > 0:
+            for actuator in spec.actuators:
+                actuator.dyntype = mujoco.mjtDyn.mjDYN_FILTER
+                actuator.dynprm[0] = actuator_tau
+        model = spec.compile()
     except ValueError as error:
         detail = " ".join(str(error).split())
         raise ModelError(f"{path}: invalid MJCF: {detail}") from None
@@ -92,25 +118,44 @@ class MujocoPlant:
     exactly w_k[v]. Position then differs from the analytic model, which adds the kick at the
     end of the interval: a constant push moves the body by w_k[v] dt / 2 within the interval.
     Open loop, the difference after k intervals is (dt / 2) sum_{j<k} w_j[v] (tests hold it).
+    Force gusts push with mass * g per physics step the same way; air sets opt.wind per step
+    and MuJoCo's fluid model makes the force.
 
     Args:
       path: MJCF file with the joints and actuators of RobotIndices.
       dt: control interval; must be an integer multiple of timestep.
       timestep, integrator: MuJoCo options, overriding the file's.
-      mass: kg assumed to turn accelerations into forces (ctrl = mass * u).
+      mass: kg assumed to turn accelerations into forces (ctrl = mass * u): the planner's.
+      mass_scale: the body's true mass and inertia are mass_scale times the file's.
+      actuator_tau: first-order actuator lag [s] (0: none).
+      thrust_scale: thrust per commanded force (the actuators' gear is scaled).
+      density, viscosity: the medium's, set on opt when not None (wind.gusts="air").
     """
 
     def __init__(self, path: str | Path, *, dt: float, timestep: float, integrator: str = "rk4",
-                 mass: float = 1.0):
+                 mass: float = 1.0, mass_scale: float = 1.0, actuator_tau: float = 0.0,
+                 thrust_scale: float = 1.0, density: float | None = None,
+                 viscosity: float | None = None):
         self.path = Path(path)
-        self.model = load_model(path, timestep=timestep, integrator=integrator)
-        self.data = mujoco.MjData(self.model)
-        self.robot = RobotIndices(self.model, path)
+        self.model = model = load_model(path, timestep=timestep, integrator=integrator,
+                                        actuator_tau=actuator_tau)
+        self.robot = RobotIndices(model, path)
+        if density is not None:
+            model.opt.density = density
+        if viscosity is not None:
+            model.opt.viscosity = viscosity
+        model.actuator_gear[self.robot.actuators, 0] *= thrust_scale
+        if mass_scale != 1.0:
+            # A heavier body of the same shape: mass and inertia scale together, so the fluid
+            # model's equivalent box (from inertia / mass) is unchanged.
+            model.body_mass[self.robot.body] *= mass_scale
+            model.body_inertia[self.robot.body] *= mass_scale
+        self.data = mujoco.MjData(model)
+        mujoco.mj_setConst(model, self.data)  # derived masses after the edits above
         self.timestep = float(timestep)
         self.steps_per_interval = steps_per_interval(dt, timestep)
         self.dt = float(dt)
         self.mass = float(mass)
-        model = self.model
         n_control = mujoco.mj_stateSize(model, _CONTROL_SPEC)
         n_state = mujoco.mj_stateSize(model, _STATE_SPEC)
         # rollout writes into preallocated buffers; a hold is at most one interval long.
@@ -129,30 +174,93 @@ class MujocoPlant:
         self._rollout = rollout.Rollout(nthread=0)
 
     def reset(self, x0: np.ndarray) -> None:
-        mujoco.mj_resetData(self.model, self.data)
-        self.data.qpos[self.robot.qpos] = x0[:2]
-        self.data.qvel[self.robot.qvel] = x0[2:]
-        mujoco.mj_forward(self.model, self.data)
-        mujoco.mj_getState(self.model, self.data, self._full_state[0], _STATE_SPEC)
+        model, data = self.model, self.data
+        mujoco.mj_resetData(model, data)
+        data.qpos[self.robot.qpos] = x0[:2]
+        data.qvel[self.robot.qvel] = x0[2:]
+        model.opt.wind[:] = 0.0
+        mujoco.mj_forward(model, data)
+        mujoco.mj_getState(model, data, self._full_state[0], _STATE_SPEC)
         self._phase = 0
 
-    def advance(self, u: np.ndarray, w: np.ndarray, n_steps: int) -> np.ndarray:
+    def advance(self, u: np.ndarray, kick: np.ndarray, n_steps: int, *,
+                gust: np.ndarray | None = None, air: np.ndarray | None = None) -> np.ndarray:
         if self._phase + n_steps > self.steps_per_interval:
             raise ValueError(f"a hold of {n_steps} steps from step {self._phase} crosses the "
                              f"control interval of {self.steps_per_interval} steps")
+        force = np.broadcast_to(self.mass * kick[2:4] / self.dt, (n_steps, 2))
+        if gust is not None:
+            force = force + self.mass * gust
+        ctrl = self.mass * np.asarray(u)
+        start = self._full_state.copy()
+        self._clear_instabilities()
+        if air is None and n_steps > 1:
+            states = self._rolled(ctrl, force, n_steps)
+        else:
+            # One step, or an air velocity that changes every step (rollout reads opt.wind
+            # once per call): mj_step itself, without rollout's per-call set-up.
+            states = self._stepped(ctrl, force, air, n_steps)
+        if self._instabilities():
+            # MuJoCo warned and reset the state somewhere in the hold. Replay it a step at a
+            # time to find where: what came before is still physics (divergence is rare, so
+            # the replay costs nothing in a healthy run).
+            self._full_state = start
+            self._clear_instabilities()
+            states = self._stepped(ctrl, force, air, n_steps, stop_on_warning=True)
+            raise Divergence(self._held(states[:-1]), f"MuJoCo: {_last_warning}")
+        self._phase = (self._phase + n_steps) % self.steps_per_interval
+        held = self._held(states)
+        check_finite(held, "MuJoCo's state is beyond 1e10")
+        return held
+
+    def _instabilities(self) -> int:
+        return sum(self.data.warning[w].number for w in _INSTABILITY)
+
+    def _clear_instabilities(self) -> None:
+        # Counted per hold: MuJoCo's reset sets a count back to 1, so a count never tells
+        # whether a second reset happened.
+        for w in _INSTABILITY:
+            self.data.warning[w].number = 0
+
+    def _held(self, states: np.ndarray) -> np.ndarray:
+        """(n, 4) [qpos, qvel] of the robot from (n, FULLPHYSICS) states."""
+        held = np.empty((len(states), 4))
+        held[:, :2] = states[:, self._qpos_columns]
+        held[:, 2:] = states[:, self._qvel_columns]
+        return held
+
+    def _rolled(self, ctrl: np.ndarray, force: np.ndarray, n_steps: int) -> np.ndarray:
         control = self._control[:, :n_steps]
-        control[0, :, self._ctrl_columns] = (self.mass * np.asarray(u))[:, None]
-        control[0, :, self._force_columns] = (self.mass * w[2:4] / self.dt)[:, None]
+        control[0, :, self._ctrl_columns] = ctrl[:, None]
+        control[0, :, self._force_columns] = force.T
         states = self._states[:, :n_steps]
         self._rollout.rollout([self.model], [self.data], self._full_state, control,
                               control_spec=_CONTROL_SPEC, state=states, nstep=n_steps,
                               skip_checks=True)
         self._full_state = states[:, -1].copy()
-        self._phase = (self._phase + n_steps) % self.steps_per_interval
-        held = np.empty((n_steps, 4))
-        held[:, :2] = states[0, :, self._qpos_columns].T
-        held[:, 2:] = states[0, :, self._qvel_columns].T
-        return held
+        return states[0]
+
+    def _stepped(self, ctrl: np.ndarray, force: np.ndarray, air: np.ndarray | None,
+                 n_steps: int, *, stop_on_warning: bool = False) -> np.ndarray:
+        """(n, FULLPHYSICS) states of n_steps mj_step calls; with stop_on_warning they end at
+        the first step that raised an instability warning (n <= n_steps)."""
+        model, data = self.model, self.data
+        mujoco.mj_setState(model, data, self._full_state[0], _STATE_SPEC)
+        data.ctrl[self._ctrl_columns] = ctrl
+        data.xfrc_applied[:] = 0.0
+        applied = data.xfrc_applied[self.robot.body]
+        wind = model.opt.wind
+        states = self._states[0, :n_steps]
+        for j in range(n_steps):
+            applied[:2] = force[j]
+            if air is not None:
+                wind[:2] = air[j]
+            mujoco.mj_step(model, data)
+            mujoco.mj_getState(model, data, states[j], _STATE_SPEC)
+            if stop_on_warning and self._instabilities():
+                return states[:j + 1]
+        self._full_state = states[-1:].copy()
+        return states
 
     def state(self) -> np.ndarray:
         x = np.empty(4)

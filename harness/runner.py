@@ -8,6 +8,7 @@ controller the state it measures (with sensor noise when asked). The plant owns 
 from __future__ import annotations
 
 import collections
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -238,7 +239,7 @@ def run_episode(controller: Controller, plant: Plant, task: Task, weather: Weath
     states[done] = x
 
     # The ideal model's one-hold prediction for every call at once (one matmul, not n).
-    ideal = ZOHPropagator(h, task.dt)
+    ideal = _propagator(h, task.dt)
     phi, gamma, impulse = ideal.powers(replan_every)
     predicted = states[:done] @ phi[-1].T + controls[:done] @ gamma[-1].T
     ends = (np.arange(done) % holds) == holds - 1
@@ -271,6 +272,12 @@ def run_episode(controller: Controller, plant: Plant, task: Task, weather: Weath
         replan_every=replan_every,
         divergence=divergence,
     )
+
+
+@functools.lru_cache(maxsize=16)
+def _propagator(timestep: float, dt: float) -> ZOHPropagator:
+    """One per (timestep, dt): its matrix exponential and powers cost ~3 ms to build."""
+    return ZOHPropagator(timestep, dt)
 
 
 def _call(controller, method: str, t: float, *args):

@@ -8,7 +8,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from harness.plants import Divergence, check_finite
+from harness.plants import Divergence
 from harness.plants.analytic import steps_per_interval
 
 INTEGRATORS = {
@@ -40,8 +40,11 @@ def _warning(message: str) -> None:
 _last_warning = ""
 mujoco.set_mju_user_warning(_warning)
 # The warnings that mean the state is no longer physics: MuJoCo resets (or zeroes the control).
-_INSTABILITY = [mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
-                mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADCTRL]
+# MuJoCo checks qpos and qvel against its mjMAXVAL (1e10) and qacc and ctrl for non-finite
+# values itself, so these four cover what harness.plants.check_finite checks on the ideal model.
+_INSTABILITY = slice(int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADCTRL)
+                     + 1)
+assert _INSTABILITY.stop - _INSTABILITY.start == 4  # BADQPOS, BADQVEL, BADQACC, BADCTRL
 
 
 def load_model(path: str | Path, *, timestep: float, integrator: str,
@@ -167,7 +170,9 @@ class MujocoPlant:
         self._force_columns = model.nu + 6 * self.robot.body + np.arange(2)
         self._qpos_columns = 1 + self.robot.qpos
         self._qvel_columns = 1 + model.nq + self.robot.qvel
+        self._robot_columns = np.concatenate([self._qpos_columns, self._qvel_columns])
         self._full_state = np.zeros((1, n_state))  # (nbatch, nstate), as rollout takes it
+        self._warnings = self.data.warning.number  # a view: counts per mjtWarning
         self._phase = 0
         # One single-threaded Rollout for the plant's life: rollout.rollout() would build a new
         # one per call. Checks are skipped because the buffers above have the checked shapes.
@@ -180,75 +185,72 @@ class MujocoPlant:
         data.qvel[self.robot.qvel] = x0[2:]
         model.opt.wind[:] = 0.0
         mujoco.mj_forward(model, data)
-        mujoco.mj_getState(model, data, self._full_state[0], _STATE_SPEC)
         self._phase = 0
 
     def advance(self, u: np.ndarray, kick: np.ndarray, n_steps: int, *,
                 gust: np.ndarray | None = None, air: np.ndarray | None = None) -> np.ndarray:
+        # self.data holds the current state between calls: rollout leaves it at the last
+        # step, and mj_step steps it in place.
         if self._phase + n_steps > self.steps_per_interval:
             raise ValueError(f"a hold of {n_steps} steps from step {self._phase} crosses the "
                              f"control interval of {self.steps_per_interval} steps")
-        force = np.broadcast_to(self.mass * kick[2:4] / self.dt, (n_steps, 2))
-        if gust is not None:
-            force = force + self.mass * gust
-        ctrl = self.mass * np.asarray(u)
-        start = self._full_state.copy()
-        self._clear_instabilities()
-        if air is None and n_steps > 1:
+        kick_force = (self.mass / self.dt) * kick[2:4]
+        force = kick_force if gust is None else kick_force + self.mass * gust
+        ctrl = self.mass * u
+        self._warnings[_INSTABILITY] = 0  # per hold: MuJoCo's reset sets its count back to 1
+        if n_steps == 1 and air is None:  # re-planning every step: the leanest path
+            data = self.data
+            data.ctrl[self._ctrl_columns] = ctrl
+            data.xfrc_applied[self.robot.body, :2] = force if gust is None else force[0]
+            mujoco.mj_step(self.model, data)
+            states = self._states[0, :1]
+            mujoco.mj_getState(self.model, data, states[0], _STATE_SPEC)
+            if self._warnings[_INSTABILITY].any():
+                raise Divergence(np.empty((0, 4)), f"MuJoCo: {_last_warning}")
+            self._phase = (self._phase + 1) % self.steps_per_interval
+            return self._held(states)
+        if air is None:
             states = self._rolled(ctrl, force, n_steps)
         else:
             # One step, or an air velocity that changes every step (rollout reads opt.wind
             # once per call): mj_step itself, without rollout's per-call set-up.
+            mujoco.mj_getState(self.model, self.data, self._full_state[0], _STATE_SPEC)
             states = self._stepped(ctrl, force, air, n_steps)
-        if self._instabilities():
+        if self._warnings[_INSTABILITY].any():
             # MuJoCo warned and reset the state somewhere in the hold. Replay it a step at a
             # time to find where: what came before is still physics (divergence is rare, so
             # the replay costs nothing in a healthy run).
-            self._full_state = start
-            self._clear_instabilities()
+            mujoco.mj_setState(self.model, self.data, self._full_state[0], _STATE_SPEC)
+            self._warnings[_INSTABILITY] = 0
             states = self._stepped(ctrl, force, air, n_steps, stop_on_warning=True)
             raise Divergence(self._held(states[:-1]), f"MuJoCo: {_last_warning}")
         self._phase = (self._phase + n_steps) % self.steps_per_interval
-        held = self._held(states)
-        check_finite(held, "MuJoCo's state is beyond 1e10")
-        return held
-
-    def _instabilities(self) -> int:
-        return sum(self.data.warning[w].number for w in _INSTABILITY)
-
-    def _clear_instabilities(self) -> None:
-        # Counted per hold: MuJoCo's reset sets a count back to 1, so a count never tells
-        # whether a second reset happened.
-        for w in _INSTABILITY:
-            self.data.warning[w].number = 0
+        return self._held(states)
 
     def _held(self, states: np.ndarray) -> np.ndarray:
         """(n, 4) [qpos, qvel] of the robot from (n, FULLPHYSICS) states."""
-        held = np.empty((len(states), 4))
-        held[:, :2] = states[:, self._qpos_columns]
-        held[:, 2:] = states[:, self._qvel_columns]
-        return held
+        return states[:, self._robot_columns]
 
     def _rolled(self, ctrl: np.ndarray, force: np.ndarray, n_steps: int) -> np.ndarray:
+        mujoco.mj_getState(self.model, self.data, self._full_state[0], _STATE_SPEC)
         control = self._control[:, :n_steps]
         control[0, :, self._ctrl_columns] = ctrl[:, None]
-        control[0, :, self._force_columns] = force.T
+        control[0, :, self._force_columns] = np.broadcast_to(force, (n_steps, 2)).T
         states = self._states[:, :n_steps]
         self._rollout.rollout([self.model], [self.data], self._full_state, control,
                               control_spec=_CONTROL_SPEC, state=states, nstep=n_steps,
                               skip_checks=True)
-        self._full_state = states[:, -1].copy()
         return states[0]
 
     def _stepped(self, ctrl: np.ndarray, force: np.ndarray, air: np.ndarray | None,
                  n_steps: int, *, stop_on_warning: bool = False) -> np.ndarray:
-        """(n, FULLPHYSICS) states of n_steps mj_step calls; with stop_on_warning they end at
-        the first step that raised an instability warning (n <= n_steps)."""
+        """(n, FULLPHYSICS) states of n_steps mj_step calls from the current state; with
+        stop_on_warning they end at the first step that raised an instability warning."""
         model, data = self.model, self.data
-        mujoco.mj_setState(model, data, self._full_state[0], _STATE_SPEC)
         data.ctrl[self._ctrl_columns] = ctrl
         data.xfrc_applied[:] = 0.0
         applied = data.xfrc_applied[self.robot.body]
+        force = np.broadcast_to(force, (n_steps, 2))
         wind = model.opt.wind
         states = self._states[0, :n_steps]
         for j in range(n_steps):
@@ -257,13 +259,12 @@ class MujocoPlant:
                 wind[:2] = air[j]
             mujoco.mj_step(model, data)
             mujoco.mj_getState(model, data, states[j], _STATE_SPEC)
-            if stop_on_warning and self._instabilities():
+            if stop_on_warning and self._warnings[_INSTABILITY].any():
                 return states[:j + 1]
-        self._full_state = states[-1:].copy()
         return states
 
     def state(self) -> np.ndarray:
         x = np.empty(4)
-        x[:2] = self._full_state[0, self._qpos_columns]
-        x[2:] = self._full_state[0, self._qvel_columns]
+        x[:2] = self.data.qpos[self.robot.qpos]
+        x[2:] = self.data.qvel[self.robot.qvel]
         return x

@@ -1,19 +1,24 @@
-"""MPC per-step solve time three ways on the same states, then whole mpc-wind episodes.
+"""MPC per-step solve time four ways on the same states, then whole mpc-wind episodes.
 
     .venv/bin/python benchmarks/mpc.py [--seeds 4] [--rounds 15]
 
   (a) rebuild  the seed's way: a new CVXPY problem (quad_form, per-step constraint lists) built
                and solved with Clarabel at every step
   (b) dpp      the reference: one CVXPY problem with Parameters, DPP, re-solved
-  (c) fast     the harness's path: the condensed conic program handed to Clarabel once, only q
-               updated per step, then the certified KKT polish
-The states are those an mpc-wind episode on MuJoCo visits, for --seeds wind seeds. BLAS is
-held to one thread, as the CLI runs.
+  (c) cold     the fast path from cold: the condensed conic program handed to Clarabel once,
+               only q updated per step, then the certified KKT polish
+  (d) warm     the harness's path: the certified active-set solve from the previous step's
+               solution shifted by one interval, Clarabel (c) only where that cannot certify;
+               run along each episode's states in order, as the warm start needs
+The states are those MPC episodes on MuJoCo visit, in four sets of --seeds episodes each:
+mpc-wind with seeds 0.., mpc-wind with seeds 100.., a far start (more saturated steps) and
+a_max = 0.5 (most steps saturated). BLAS is held to one thread, as the CLI runs.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -25,7 +30,14 @@ from threadpoolctl import threadpool_limits
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _timing import interleaved  # noqa: E402
 
-from controllers.mpc import MPC, ClarabelSolver, CvxpySolver, MPCConfig, condense  # noqa: E402
+from controllers.mpc import (  # noqa: E402
+    MPC,
+    ClarabelSolver,
+    CvxpySolver,
+    MPCConfig,
+    WarmStart,
+    condense,
+)
 from controllers.task import Task  # noqa: E402
 from harness.plants.mujoco import MujocoPlant  # noqa: E402
 from harness.runner import run_episode  # noqa: E402
@@ -63,15 +75,46 @@ def per_step(paths: dict, states: np.ndarray) -> dict[str, np.ndarray]:
     return times
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--seeds", type=int, default=4)
-    parser.add_argument("--rounds", type=int, default=15)
-    args = parser.parse_args()
-    task, config = Task(), MPCConfig()
+class WarmAlong:
+    """The warm-started path as the MPC runs it at the control rate: each solve starts from the
+    previous one's solution shifted by one interval, and cold at an episode's first state."""
+
+    def __init__(self, solver: ClarabelSolver, goal: np.ndarray, starts: set[int]):
+        self.solver, self.goal, self.starts = solver, goal, starts
+        self.previous: WarmStart | None = None
+        self.index = 0
+        self.methods: list[str] = []
+        self.active: list[int] = []
+
+    def __call__(self, x: np.ndarray) -> None:
+        warm = None if self.index in self.starts else self.previous.shifted(1)
+        solution = self.solver.solve(x, self.goal, warm=warm)
+        self.previous = WarmStart(solution.controls, solution.multipliers)
+        self.methods.append(solution.method)
+        self.active.append(np.count_nonzero(solution.multipliers))
+        self.index += 1
+
+
+def state_sets(seeds: int) -> dict[str, tuple[Task, list[np.ndarray]]]:
+    """{name: (task, [(51, 4) states of one episode, ..])}: what MPC episodes visit."""
+    task = Task()
     plant = MujocoPlant(MODELS_DIR / "point_mass.xml", dt=task.dt, timestep=0.001)
-    winds = [GaussianWind(task.wind_covariance, s).draws(task.K + 1) for s in range(args.seeds)]
-    states = np.vstack([run_episode(MPC(config), plant, task, w).states[:-1] for w in winds])
+    sets = {f"mpc-wind seeds 0-{seeds - 1}": (task, range(seeds)),
+            f"mpc-wind seeds 100-{99 + seeds}": (task, range(100, 100 + seeds)),
+            "far start (-12, 9), seeds 0..": (dataclasses.replace(task, x_start=(-12.0, 9.0,
+                                                                                 -1.0, 2.0)),
+                                              range(seeds)),
+            "a_max = 0.5, seeds 0..": (dataclasses.replace(task, a_max=0.5), range(seeds))}
+    out = {}
+    for name, (t, seed_range) in sets.items():
+        out[name] = (t, [run_episode(MPC(), plant, t, GaussianWind(t.wind_covariance, s)
+                                     .draws(t.K + 1)).states[:-1] for s in seed_range])
+    return out
+
+
+def per_step_set(name: str, task: Task, episodes: list[np.ndarray], config: MPCConfig) -> None:
+    states = np.vstack(episodes)
+    starts = set(np.cumsum([0] + [len(e) for e in episodes[:-1]]).tolist())
     problem = condense(task, config)
     fast = ClarabelSolver(problem)
     reference = CvxpySolver(task, config, problem)
@@ -80,23 +123,44 @@ def main() -> None:
     # Warm up the DPP cache (the first solve canonicalises) and every code path.
     reference.solve(states[0], goal)
     fast.solve(states[0], goal)
+    WarmAlong(ClarabelSolver(problem), goal, starts)(states[0])
     rebuild_and_solve(task, config, states[0])
+    warm = WarmAlong(ClarabelSolver(problem), goal, starts)
     times = per_step({"(a) rebuild": lambda x: rebuild_and_solve(task, config, x),
                       "(b) dpp": lambda x: reference.solve(x, goal),
-                      "(c) fast": lambda x: fast.solve(x, goal)}, states)
-    a, b, c = (np.median(t) for t in times.values())
+                      "(c) cold": lambda x: fast.solve(x, goal),
+                      "(d) warm": warm}, states)
+    a, b, c, d = (np.median(t) for t in times.values())
+    certified = warm.methods.count("warm")
+    print(f"{name}: {len(states)} states from {len(episodes)} episodes, "
+          f"{np.mean(warm.active):.1f} bounds active on average, "
+          f"{certified} of {len(states) - len(starts)} warm starts certified")
+    print(f"  {'':<12} {'median':>10} {'p95':>10}")
+    for path, t in times.items():
+        print(f"  {path:<12} {np.median(t) * 1e6:8.0f} us {np.percentile(t, 95) * 1e6:8.0f} us")
+    print(f"  a/d = {a / d:.0f}   b/d = {b / d:.0f}   a/c = {a / c:.0f}   b/c = {b / c:.1f}   "
+          f"c/d = {c / d:.1f}   (ratios of medians, the four taking turns)")
+    # The ratios want the paths side by side; the fast paths' own figures want them as the
+    # harness runs them, back to back, without CVXPY flushing the caches between their solves.
+    starts3 = {i + k * len(states) for k in range(3) for i in starts}
+    for path, solve in (("(c) cold", lambda x: fast.solve(x, goal)),
+                        ("(d) warm", WarmAlong(ClarabelSolver(problem), goal, starts3))):
+        t = per_step({path: solve}, np.vstack([states] * 3))[path]
+        print(f"  {path} alone, 3 passes: median {np.median(t) * 1e6:.0f} us, "
+              f"p95 {np.percentile(t, 95) * 1e6:.0f} us")
+    print()
 
-    print(f"per-step solve on {len(states)} states from {args.seeds} mpc-wind episodes")
-    print(f"{'':<10} {'median':>10} {'p95':>10}")
-    for name, t in times.items():
-        print(f"{name:<10} {np.median(t) * 1e6:8.0f} us {np.percentile(t, 95) * 1e6:8.0f} us")
-    print(f"a/c = {a / c:.0f}   b/c = {b / c:.1f}   (ratios of medians, the three taking turns)")
-    # The ratios want the paths side by side; the fast path's own figure wants it as the
-    # harness runs it, back to back, without CVXPY flushing the caches between its solves.
-    alone = per_step({"(c) fast": lambda x: fast.solve(x, goal)}, np.vstack([states] * 3))
-    t = alone["(c) fast"]
-    print(f"(c) fast alone, 3 passes: median {np.median(t) * 1e6:.0f} us, "
-          f"p95 {np.percentile(t, 95) * 1e6:.0f} us\n")
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seeds", type=int, default=4)
+    parser.add_argument("--rounds", type=int, default=15)
+    args = parser.parse_args()
+    task, config = Task(), MPCConfig()
+    winds = [GaussianWind(task.wind_covariance, s).draws(task.K + 1) for s in range(args.seeds)]
+    print("per-step solve, median and p95 over the states of each set")
+    for name, (set_task, episodes) in state_sets(args.seeds).items():
+        per_step_set(name, set_task, episodes, config)
 
     episodes = {}
     for integrator in ("rk4", "euler"):

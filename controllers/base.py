@@ -24,11 +24,14 @@ class SolveInfo:
       status: SOLVED, or FAILED when the controller applied its fallback action.
       solve_time: wall time of the solve in seconds.
       detail: the solver's own status string, for the failure message.
+      method: which path produced the step, for controllers with more than one (the MPC:
+        "warm", "cold", "cvxpy", or "fallback" when the solve failed); "" when not told.
     """
 
     status: SolveStatus
     solve_time: float
     detail: str = ""
+    method: str = ""
 
 
 @dataclass(frozen=True, eq=False)

@@ -49,7 +49,7 @@ def test_both_formulations_agree_before_the_shared_refinement(task, rng, monkeyp
     each solver stops at, tol * max(1, |f|) of its own objective (Clarabel at 1e-6 on the fast
     path's condensed cost, at 1e-8 through CVXPY on a cost that includes x_0's). A formulation
     error would show as O(0.1)."""
-    import controllers.mpc as mpc
+    import controllers.mpc.solvers as solvers  # where _refined looks polish up
 
     config = MPCConfig()
     problem = condense(task, config)
@@ -62,7 +62,7 @@ def test_both_formulations_agree_before_the_shared_refinement(task, rng, monkeyp
         q = problem.linear_term(x, task.x_goal)
         U = solution.controls.reshape(-1)
         optima.append((x, U @ problem.H @ U / 2 + q @ U))
-    monkeypatch.setattr(mpc, "polish", lambda *args: None)  # keep interior-point points as is
+    monkeypatch.setattr(solvers, "polish", lambda *args: None)  # keep interior-point points as is
     for x, objective in optima:
         a, b = fast.solve(x, task.x_goal), reference.solve(x, task.x_goal)
         assert "polished" not in a.detail + b.detail
@@ -171,11 +171,11 @@ class FailingAt:
         self.problem = self.inner.problem
         self.failing, self.calls = failing, 0
 
-    def solve(self, x0, goal):
+    def solve(self, x0, goal, *, warm=None):
         self.calls += 1
         if self.calls - 1 in self.failing:
             return Solution(False, np.zeros((10, 2)), np.zeros(10), "injected failure")
-        return self.inner.solve(x0, goal)
+        return self.inner.solve(x0, goal, warm=warm)
 
 
 def test_a_failed_solve_takes_the_fallback_and_is_counted(task):

@@ -1,0 +1,37 @@
+"""The seed's receding-horizon MPC (section 3): a reference CVXPY form and a fast path that is
+compiled once and only updated per step.
+
+At each control step, from the measured state x_0:
+
+    minimise  sum_{t=0}^{N-1} mu^t ((x_t - g)' Q (x_t - g) + u_t' R u_t) + (x_N - g)' P (x_N - g)
+    s.t.      x_{t+1} = A_d x_t + B_d u_t,  ||u_t||_2 <= a_max
+
+(eq. 11 with the stage cost about the goal g, so a non-zero goal works; for g = 0 it is eq. 11).
+No goal constraint: the terminal weight P is the seed's Q_terminal = 5 I, or the solution of the
+discrete algebraic Riccati equation (terminal="dare"). Only u_0 is applied.
+
+Modules, one idea each:
+  condensed   the problem in the controls alone, 1/2 U'HU + q'U with ||u_t|| <= a_max;
+  active_set  the certified solve: Newton on the KKT equations of an active set (polish);
+  solvers     the ways of solving one step (Clarabel fast path, CVXPY reference);
+  controller  the receding-horizon loop (MPC, MPCConfig), which warm-starts each step from
+              the previous one.
+"""
+
+from controllers.mpc.active_set import polish
+from controllers.mpc.condensed import CondensedProblem, condense, terminal_weight
+from controllers.mpc.controller import BACKENDS, MPC, TERMINALS, MPCConfig
+from controllers.mpc.solvers import (
+    ClarabelSolver,
+    CvxpySolver,
+    Solution,
+    Solver,
+    WarmStart,
+    make_solver,
+)
+
+__all__ = [
+    "BACKENDS", "MPC", "TERMINALS", "ClarabelSolver", "CondensedProblem", "CvxpySolver",
+    "MPCConfig", "Solution", "Solver", "WarmStart", "condense", "make_solver", "polish",
+    "terminal_weight",
+]

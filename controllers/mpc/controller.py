@@ -1,0 +1,136 @@
+"""The receding-horizon controller: solve from the measured state, apply u_0, and keep the
+solution as the next step's warm start."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.base import Prediction, SolveInfo, SolveStatus
+from controllers.mpc.solvers import WarmStart, make_solver
+from controllers.task import Task
+
+TERMINALS = ("seed", "dare")
+BACKENDS = ("clarabel", "cvxpy")
+
+# Call times are sums of physics steps (0.1 * 3 = 0.30000000000000004): a whole number of
+# intervals is recognised to this fraction of an interval, far below any physics step.
+_INTERVAL_RTOL = 1e-6
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    """Options of the MPC.
+
+    Attributes:
+      horizon: N, prediction steps of dt (the seed's 10).
+      discount: mu in (0, 1]. Default 1: the seed gives no value, over a 1 s horizon there is
+        nothing worth discounting, and with mu = 1 the stage cost is the trajectory program's,
+        so terminal="dare" makes the MPC the constrained infinite-horizon LQR.
+      terminal: "seed" (task.Q_terminal, the seed's 5 I) or "dare" (Riccati cost-to-go).
+      backend: "clarabel" (the fast path: the conic program built once, only its data updated
+        per step) or "cvxpy" (the reference: CVXPY with Parameters, DPP).
+      warm_start: start each step's certified solve from the previous step's solution (the
+        result is the same optimum; off, every step runs the interior-point solver). The
+        reference backend ignores it.
+    """
+
+    horizon: int = 10
+    discount: float = 1.0
+    terminal: str = "seed"
+    backend: str = "clarabel"
+    warm_start: bool = True
+
+    def __post_init__(self):
+        if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) \
+                or self.horizon < 1:
+            raise ValueError(f"mpc.horizon must be an integer >= 1, got {self.horizon!r}")
+        if not (isinstance(self.discount, (int, float)) and 0 < self.discount <= 1):
+            raise ValueError(f"mpc.discount must be a number in (0, 1], got {self.discount!r}")
+        if self.terminal not in TERMINALS:
+            raise ValueError(f"mpc.terminal must be one of {', '.join(TERMINALS)}, "
+                             f"got {self.terminal!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"mpc.backend must be one of {', '.join(BACKENDS)}, "
+                             f"got {self.backend!r}")
+        if not isinstance(self.warm_start, bool):
+            raise ValueError(f"mpc.warm_start must be true or false, got {self.warm_start!r}")
+
+
+class MPC:
+    """Receding-horizon control: solve from the measured state, apply u_0.
+
+    Each step's solve is warm-started from the last successful one: shifted by the whole
+    control intervals elapsed since it (one, at the control rate), unshifted when re-planning
+    within an interval (that plan's u_0 is still the one being held). The warm start is only a
+    starting point: the problem is always the one from the measured state on the dt model.
+
+    When a solve fails the step is not lost: the fallback is the previous plan shifted by one
+    step (its u_1, which that plan expected to apply now) projected onto the norm ball, or zero
+    when there is no previous plan; last_solve reports FAILED and the harness counts it, and
+    the next step starts cold.
+
+    Args:
+      config: MPCConfig.
+      solver_factory: builds the Solver at reset; for tests that inject failures.
+    """
+
+    def __init__(self, config: MPCConfig | None = None, *, solver_factory=make_solver):
+        self.config = config or MPCConfig()
+        self._solver_factory = solver_factory
+        self.prediction: Prediction | None = None
+        self.last_solve: SolveInfo | None = None
+
+    def reset(self, task: Task) -> None:
+        # Building the problem costs ~3 ms; a controller reused over seeds keeps it.
+        if getattr(self, "task", None) is not task:
+            self.task = task
+            self.solver = self._solver_factory(task, self.config)
+            self.problem = self.solver.problem
+        self.prediction = None
+        self.last_solve = None
+        self._previous: np.ndarray | None = None
+        self._warm: tuple[float, WarmStart] | None = None  # (time solved, solution)
+
+    def act(self, t: float, x: np.ndarray) -> np.ndarray:
+        started = time.perf_counter()
+        solution = self.solver.solve(x, self.task.x_goal, warm=self._warm_start(t))
+        elapsed = time.perf_counter() - started
+        if solution.ok:
+            controls = solution.controls
+            status, method = SolveStatus.SOLVED, solution.method
+            if self.config.warm_start:
+                self._warm = (t, WarmStart(controls, solution.multipliers))
+        else:
+            controls = self._fallback_plan()
+            status, method = SolveStatus.FAILED, "fallback"
+            self._warm = None  # the fallback plan is no optimum to start from
+        self._previous = controls
+        self.prediction = Prediction(states=self.problem.predict(x, controls.reshape(-1)),
+                                     controls=controls)
+        self.last_solve = SolveInfo(status=status, solve_time=elapsed, detail=solution.detail,
+                                    method=method)
+        return controls[0]
+
+    def _warm_start(self, t: float) -> WarmStart | None:
+        if self._warm is None:
+            return None
+        solved_at, warm = self._warm
+        intervals = (t - solved_at) / self.task.dt
+        whole = round(intervals)
+        steps = whole if abs(intervals - whole) <= _INTERVAL_RTOL else math.floor(intervals)
+        # Time running backwards, or a plan wholly in the past: nothing worth starting from.
+        if steps < 0 or steps >= self.config.horizon:
+            return None
+        return warm.shifted(steps)
+
+    def _fallback_plan(self) -> np.ndarray:
+        N = self.config.horizon
+        if self._previous is None:
+            return np.zeros((N, 2))
+        shifted = np.vstack([self._previous[1:], np.zeros((1, 2))])
+        norms = np.linalg.norm(shifted, axis=1, keepdims=True)
+        return shifted * np.minimum(1.0, self.task.a_max / np.maximum(norms, 1e-300))

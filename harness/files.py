@@ -1,51 +1,222 @@
-"""Result files are written whole or not at all."""
+"""Result files are written whole or not at all, and only regular files are replaced.
+
+A regular file (or a symlink to one, which is followed) is written under a temporary name
+beside it, flushed to disk, checked, and renamed over it: a crash, an interrupt or a full disk
+leaves at most a hidden `.name.*.partial` file, never a truncated file under the final name.
+
+Anything else (a device such as /dev/null or /dev/full, a FIFO, /dev/stdout) is written
+through, as a shell redirection would: renaming a regular file over a device node or a FIFO
+would destroy it, and refusing would forbid `--json /dev/stdout` and `--json >(jq .)`.
+
+Every failure is an OutputError (a ValueError) naming the file and the reason in one line.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import fcntl
+import math
 import os
+import stat
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 
-def check_writable(path: str | os.PathLike) -> Path:
+class OutputError(ValueError):
+    """A result file cannot be written: the message names the file and why, in one line."""
+
+
+def _reason(error: OSError) -> str:
+    return error.strerror or str(error)
+
+
+def _describe(path: str | os.PathLike, label: str | None) -> str:
+    return f"{label} {path}" if label else str(path)
+
+
+def _through_process_fd(path: str | os.PathLike) -> bool:
+    """True when `path` is, or links through, an open file of a process (/dev/stdout,
+    /dev/fd/N, /proc/self/fd/N): it names a stream the caller holds, not a place in a
+    directory, so it is written through even when that stream is a regular file."""
+    current = os.path.abspath(path)
+    for _ in range(40):  # the kernel's own limit on a symlink chain
+        if current.startswith(("/proc/", "/dev/fd/")):
+            return True
+        if not os.path.islink(current):
+            return False
+        current = os.path.join(os.path.dirname(current), os.readlink(current))
+        current = os.path.normpath(current)
+    return False
+
+
+def _target(path: str | os.PathLike, label: str | None) -> tuple[Path, bool]:
+    """(the file to write, whether to write it by rename).
+
+    A symlink is followed to its final target, which is what gets replaced (a dangling one is
+    created); a non-regular file is written through in place.
+    """
+    if not str(path):
+        raise OutputError(f"{label + ': ' if label else ''}an empty path names no file")
+    if _through_process_fd(path):
+        return Path(path), False
+    try:
+        mode = os.stat(path).st_mode  # follows symlinks
+    except FileNotFoundError:
+        return Path(os.path.realpath(path)), True
+    except OSError as error:
+        raise OutputError(f"cannot write {_describe(path, label)}: {_reason(error)}") from None
+    if stat.S_ISDIR(mode):
+        raise OutputError(f"{_describe(path, label)} is a directory; give a file name")
+    if stat.S_ISREG(mode):
+        return Path(os.path.realpath(path)), True
+    return Path(path), False
+
+
+def check_writable(path: str | os.PathLike, *, label: str | None = None) -> Path:
     """Fail now, before an episode runs, if `path` cannot be written.
 
+    Args:
+      label: how the user named it (e.g. "--json"), put in front of the path in messages.
+
     Raises:
-      ValueError: the directory is missing or not writable, or path is a directory.
+      OutputError: the path is empty or a directory, its directory is missing or not
+        writable, or a name in it is too long.
     """
-    path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"{path} is a directory; give a file name")
-    parent = path.parent if str(path.parent) else Path(".")
-    if not parent.is_dir():
-        raise ValueError(f"cannot write {path}: directory {parent} does not exist")
+    target, by_rename = _target(path, label)
+    if not by_rename:
+        if not os.access(target, os.W_OK):
+            raise OutputError(f"cannot write {_describe(path, label)}: permission denied")
+        return Path(path)
+    parent = target.parent
     try:
-        with tempfile.NamedTemporaryFile(dir=parent, prefix=f".{path.name}.", suffix=".probe"):
+        if not parent.is_dir():
+            raise OutputError(f"cannot write {_describe(path, label)}: directory {parent} "
+                              f"does not exist")
+        with tempfile.NamedTemporaryFile(dir=parent, prefix=f".{target.name}.",
+                                         suffix=".probe"):
             pass
     except OSError as error:
-        raise ValueError(f"cannot write {path}: {error.strerror}") from None
+        raise OutputError(f"cannot write {_describe(path, label)}: {_reason(error)}") from None
+    return Path(path)
+
+
+def make_directory(path: str | os.PathLike, *, label: str | None = None,
+                   parents: bool = False) -> Path:
+    """Create the directory `path` unless it is there.
+
+    Raises:
+      OutputError: the path is empty, a file of that name is in the way, or the parent is not
+        writable (read-only working directory, name too long, ...).
+    """
+    if not str(path):
+        raise OutputError(f"{label + ': ' if label else ''}an empty path names no directory")
+    path = Path(path)
+    try:
+        path.mkdir(parents=parents, exist_ok=True)
+    except FileExistsError:
+        raise OutputError(f"cannot create {_describe(path, label)}: a file of that name is in "
+                          f"the way") from None
+    except OSError as error:
+        raise OutputError(f"cannot create {_describe(path, label)}: {_reason(error)}") from None
     return path
 
 
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path beside `path`; rename it to `path` only if the block succeeds.
+def _temporary_beside(target: Path) -> tuple[int, Path]:
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".partial")
+    os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes it 0600; a result file is as open() makes it
+    return fd, Path(tmp)
 
-    A crash or interrupt leaves at most a hidden `.name.*.partial` file, never a truncated file
-    under the final name.
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, *, label: str | None = None) -> Iterator[Path]:
+    """Yield a path for a writer that takes a file name (e.g. matplotlib's savefig).
+
+    For a regular target: a temporary path beside it, renamed over it only if the block
+    succeeds. For a non-regular target: the path itself (written through).
+
+    Raises:
+      OutputError: the temporary file cannot be made or renamed (the message names `path`).
     """
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".partial")
-    os.close(fd)
-    tmp = Path(tmp)
-    tmp.chmod(0o666 & ~_umask())  # mkstemp makes it 0600; a result file is as open() makes it
+    target, by_rename = _target(path, label)
+    if not by_rename:
+        yield target
+        return
+    try:
+        fd, tmp = _temporary_beside(target)
+        os.close(fd)
+    except OSError as error:
+        raise OutputError(f"cannot write {_describe(path, label)}: {_reason(error)}") from None
     try:
         yield tmp
-        os.replace(tmp, path)
+        os.replace(tmp, target)
+    except OSError as error:
+        raise OutputError(f"cannot write {_describe(path, label)}: {_reason(error)}") from None
     finally:
         tmp.unlink(missing_ok=True)
+
+
+def write_bytes(path: str | os.PathLike, data: bytes, *, label: str | None = None,
+                verify: Callable[[Path], None] | None = None) -> Path:
+    """Write `data` to `path` whole, or raise and leave what was there.
+
+    A regular target gets every byte written and fsync'ed into a temporary file (a full disk
+    is an error here, not after the rename), its size checked, `verify(temporary path)` run,
+    and only then the rename. A non-regular target is written through.
+
+    Args:
+      label: how the user named the file (e.g. "--record"), for messages.
+      verify: raises (any exception) when the written file is not what it must be.
+
+    Raises:
+      OutputError: any OSError on the way, or a short file; the message names `path`.
+    """
+    target, by_rename = _target(path, label)
+    where = _describe(path, label)
+    try:
+        if not by_rename:
+            _write_through(target, data, where)
+            return target
+        fd, tmp = _temporary_beside(target)
+    except OSError as error:
+        raise OutputError(f"cannot write {where}: {_reason(error)}") from None
+    try:
+        with open(fd, "wb") as stream:
+            stream.write(data)
+            stream.flush()
+            # Delayed allocation may report a full disk only when the data goes to disk: make
+            # that happen now, while the temporary file can still be thrown away.
+            os.fsync(stream.fileno())
+            written = os.fstat(stream.fileno()).st_size
+        if written != len(data):
+            raise OutputError(f"cannot write {where}: {written} of {len(data)} bytes written")
+        if verify is not None:
+            verify(tmp)
+        os.replace(tmp, target)
+    except OSError as error:
+        raise OutputError(f"cannot write {where}: {_reason(error)}") from None
+    finally:
+        tmp.unlink(missing_ok=True)
+    return target
+
+
+def _write_through(target: Path, data: bytes, where: str) -> None:
+    # A FIFO without a reader would block open() forever: ask without blocking, then write
+    # blocking (the reader sets the pace).
+    try:
+        fd = os.open(target, os.O_WRONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as error:
+        if error.errno == errno.ENXIO:
+            raise OutputError(f"cannot write {where}: no process is reading the FIFO") from None
+        raise
+    fcntl.fcntl(fd, fcntl.F_SETFL, fcntl.fcntl(fd, fcntl.F_GETFL) & ~os.O_NONBLOCK)
+    with open(fd, "wb") as stream:
+        stream.write(data)
+
+
+def write_text(path: str | os.PathLike, text: str, *, label: str | None = None) -> Path:
+    return write_bytes(path, text.encode(), label=label)
 
 
 def _umask() -> int:
@@ -54,6 +225,24 @@ def _umask() -> int:
     return mask
 
 
-def write_text(path: str | os.PathLike, text: str) -> None:
-    with atomic_path(path) as tmp:
-        tmp.write_text(text)
+def json_ready(data):
+    """`data` with every non-finite float replaced by None, and the replaced keys.
+
+    JSON has no Infinity or NaN (Python's json writes them, other readers reject the file).
+
+    Returns:
+      (clean data, {dotted key: "inf" | "-inf" | "nan"}) for what was replaced.
+    """
+    replaced: dict[str, str] = {}
+
+    def clean(value, key):
+        if isinstance(value, float) and not math.isfinite(value):
+            replaced[key] = str(value)
+            return None
+        if isinstance(value, dict):
+            return {k: clean(v, f"{key}.{k}" if key else str(k)) for k, v in value.items()}
+        if isinstance(value, (list, tuple)):
+            return [clean(v, f"{key}[{i}]") for i, v in enumerate(value)]
+        return value
+
+    return clean(data, ""), replaced

@@ -61,8 +61,9 @@ def plan_trajectory(task: Task) -> Plan:
     the seed's g = 0 it is eq. (8) exactly.
 
     Raises:
-      TrajectoryError: infeasible (e.g. a_max too small to reach the goal in K steps) or the
-        solver failed; the message names the status.
+      TrajectoryError: infeasible (a_max too small to reach the goal in K + 1 steps: the
+        message gives the a_max that would), or the solver failed numerically on a feasible
+        problem (the message says so and names the inputs' scales); `status` is CVXPY's.
     """
     A_d, B_d = task.discrete_model()
     K = task.K
@@ -87,16 +88,74 @@ def plan_trajectory(task: Task) -> Plan:
         # naming it keeps the fallback warning out of every run.
         problem.solve(solver=cp.CLARABEL, canon_backend=cp.SCIPY_CANON_BACKEND)
     except cp.SolverError as error:
-        raise TrajectoryError("solver_error", f"trajectory solve failed: {error}") from None
+        raise _diagnosed(task, "solver_error", " ".join(str(error).split())) from None
     solve_time = time.perf_counter() - started
     if problem.status != cp.OPTIMAL:
-        hint = (" (a_max too small, or K too short, to reach x_goal from x_start)"
-                if problem.status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE) else "")
-        raise TrajectoryError(problem.status,
-                              f"trajectory program status {problem.status!r}{hint}")
+        raise _diagnosed(task, problem.status, f"status {problem.status!r}")
     return Plan(states=_frozen(X.value), controls=_frozen(U.value),
                 objective=float(problem.value), status=problem.status,
                 solve_time=solve_time, dt=task.dt)
+
+
+# Relative margin within which a_max counts as at the least peak control (Clarabel's accuracy).
+_BOUND_RTOL = 1e-6
+
+
+def least_peak_control(task: Task) -> float | None:
+    """The smallest a_max with which x_goal is reachable from x_start in K + 1 steps, or None
+    when that cannot be computed either.
+
+    The dynamics are linear, so states and controls are divided by the endpoints' size: this
+    program is well scaled whatever the units, and independent of the weights, so it tells an
+    infeasible task from a badly scaled one.
+    """
+    scale = max(np.abs(task.x_start).max(), np.abs(task.x_goal).max())
+    if scale == 0:
+        return 0.0
+    A_d, B_d = task.discrete_model()
+    K = task.K
+    X = cp.Variable((K + 2, 4))
+    U = cp.Variable((K + 1, 2))
+    peak = cp.Variable()
+    problem = cp.Problem(cp.Minimize(peak), [
+        X[0] == task.x_start / scale, X[K + 1] == task.x_goal / scale,
+        X[1:] == X[:-1] @ A_d.T + U @ B_d.T, cp.norm(U, 2, axis=1) <= peak])
+    try:
+        problem.solve(solver=cp.CLARABEL, canon_backend=cp.SCIPY_CANON_BACKEND)
+    except cp.SolverError:
+        return None
+    if problem.status != cp.OPTIMAL:
+        return None
+    return float(peak.value) * scale
+
+
+def _diagnosed(task: Task, status: str, detail: str) -> TrajectoryError:
+    """Say infeasible only when it is; otherwise name the numerical trouble and the inputs."""
+    need = least_peak_control(task)
+    steps = f"K + 1 = {task.K + 1} steps of dt = {task.dt:g} s"
+    if need is not None and need > task.a_max * (1 + _BOUND_RTOL):
+        return TrajectoryError(status, f"trajectory program infeasible ({detail}): reaching "
+                               f"x_goal from x_start in {steps} needs a_max >= {need:.6g}, got "
+                               f"task.a_max={task.a_max:g} (raise it, or task.K)")
+    if need is None:
+        verdict = "and its feasibility could not be decided either"
+    elif need >= task.a_max * (1 - _BOUND_RTOL):
+        verdict = (f"on the edge of feasibility: task.a_max={task.a_max:g} is the least that "
+                   f"reaches x_goal in {steps} ({need:.9g}); raise it slightly")
+    else:
+        verdict = (f"though the problem is feasible (a_max >= {need:.3g} reaches x_goal in "
+                   f"{steps})")
+    return TrajectoryError(status, f"trajectory solver failed numerically ({detail}) {verdict}; "
+                           f"the inputs' scales: {_scales(task)}: rescale the units or weights")
+
+
+def _scales(task: Task) -> str:
+    def largest(array) -> str:
+        return f"{np.abs(np.asarray(array)).max():.3g}"
+
+    return (f"|x_start| up to {largest(task.x_start)}, |x_goal| up to {largest(task.x_goal)}, "
+            f"a_max {task.a_max:.3g}, Q up to {largest(task.Q)}, Q_terminal up to "
+            f"{largest(task.Q_terminal)}, R up to {largest(task.R)}, dt {task.dt:.3g}")
 
 
 def _frozen(array: np.ndarray) -> np.ndarray:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from controllers.task import Task
-from controllers.trajectory import OpenLoop, TrajectoryError, plan_trajectory
+from controllers.trajectory import OpenLoop, TrajectoryError, least_peak_control, plan_trajectory
 
 # Clarabel stops at relative primal/dual residuals and gap of 1e-8 (its defaults); constraint
 # residuals of the returned point are therefore ~1e-8 * scale, scale ~ |x_start| ~ 4.
@@ -90,3 +90,16 @@ def test_open_loop_replays_the_plan_and_rejects_another_task(task, plan):
     np.testing.assert_array_equal(controller.act((task.K + 3) * task.dt, task.x_start), [0, 0])
     with pytest.raises(ValueError, match="does not fit"):
         controller.reset(dataclasses.replace(task, K=20))
+
+
+def test_infeasible_is_said_only_when_it_is():
+    # The least peak control is the threshold: just above it plans, just below it does not.
+    need = least_peak_control(Task())
+    plan_trajectory(Task(a_max=need * 1.001))
+    with pytest.raises(TrajectoryError, match=f"needs a_max >= {need:.6g}"):
+        plan_trajectory(Task(a_max=need * 0.99))
+    # Feasible (a kilometre to go with a_max = 1e6) but too badly scaled for the solver.
+    with pytest.raises(TrajectoryError, match="failed numerically .* though the problem is "
+                       r"feasible .*\|x_start\| up to 1e\+06") as info:
+        plan_trajectory(Task(x_start=[1e6, 0, 0, 0], a_max=1e6))
+    assert "infeasible (" not in str(info.value)

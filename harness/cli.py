@@ -10,6 +10,7 @@ import dataclasses
 import json
 import os
 import re
+import stat
 import sys
 from pathlib import Path
 
@@ -17,13 +18,13 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from controllers.trajectory import TrajectoryError
-from harness import scenarios
+from harness import budget, scenarios
 from harness.conformance import DEFAULT_TOLERANCE, check_model
-from harness.experiment import Run, build_plant, run_name, run_scenario
-from harness.files import check_writable, write_text
+from harness.experiment import Run, build_plant, prepare, run_name, run_scenario, run_seed
+from harness.files import OutputError, check_writable, json_ready, make_directory, write_text
 from harness.metrics import report
 from harness.plot import require_matplotlib, write_figure
-from harness.record import write_recording
+from harness.record import show_live, write_recording
 from harness.runner import ControllerError
 
 PROG = "python -m harness"
@@ -32,6 +33,69 @@ RECORDINGS_DIR = "recordings"
 
 class UsageError(Exception):
     """Bad input from the command line: printed as one line, exit code 2."""
+
+
+class _Outputs:
+    """The files a command means to write, so that an error or Ctrl-C can say which it wrote.
+
+    A regular file counts as written when a new file is under its name (every write renames a
+    new file into place, so the identity changes exactly then); a device or FIFO once its
+    write returned.
+    """
+
+    def __init__(self):
+        self._planned: dict[str, tuple | None] = {}
+        self._through: set[str] = set()
+
+    def plan(self, path: str | os.PathLike) -> None:
+        self._planned.setdefault(str(path), _identity(path))
+
+    def wrote(self, path: str | os.PathLike) -> None:
+        self._through.add(str(path))
+
+    def _written(self, path: str) -> bool:
+        now = _identity(path)
+        return path in self._through or (now is not None and now[0] and
+                                         now != self._planned[path])
+
+    def report(self) -> str:
+        """'wrote A; not written: B', or '' when the command meant to write nothing."""
+        written = [p for p in self._planned if self._written(p)]
+        missing = [p for p in self._planned if p not in written]
+        parts = [f"wrote {', '.join(written)}"] if written else []
+        if missing:
+            parts.append(f"not written: {', '.join(missing)}")
+        return "; ".join(parts)
+
+
+def _identity(path) -> tuple | None:
+    """(is regular, device, inode, mtime, size), or None when there is nothing there."""
+    try:
+        st = os.stat(path)
+    except (OSError, ValueError):
+        return None
+    return (stat.S_ISREG(st.st_mode), st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size)
+
+
+def _seed(text: str) -> int:
+    """--seed: numpy's SeedSequence takes integers >= 0 only; said here, before any planning."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
+    return value
+
+
+def _tolerance(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number > 0, got {text}")
+    return value
 
 
 class _Parser(argparse.ArgumentParser):
@@ -71,7 +135,7 @@ def _parser() -> argparse.ArgumentParser:
 
     run = commands.add_parser("run", help="run one scenario and print a summary")
     scenario_options(run)
-    run.add_argument("--seed", type=int, default=0, help="wind seed (default 0)")
+    run.add_argument("--seed", type=_seed, default=0, help="wind seed (default 0)")
     run.add_argument("--json", metavar="PATH", help="write the result as JSON")
     recording_options(run)
     run.add_argument("--png", metavar="DIR", help="also write the trajectory and control panels "
@@ -84,7 +148,7 @@ def _parser() -> argparse.ArgumentParser:
     compare = commands.add_parser("compare", help="run scenarios on the same wind seed and "
                                   "print them side by side")
     scenario_options(compare, several=True)
-    compare.add_argument("--seed", type=int, default=0, help="wind seed (default 0)")
+    compare.add_argument("--seed", type=_seed, default=0, help="wind seed (default 0)")
     recording_options(compare)
 
     check = commands.add_parser("check-model", help="is an MJCF plant the planning model? "
@@ -95,7 +159,7 @@ def _parser() -> argparse.ArgumentParser:
                        help="config to take dt, timestep, integrator and mass from")
     check.add_argument("--set", dest="overrides", action="append", default=[],
                        metavar="KEY=VALUE", help="override a config key, e.g. sim.integrator=euler")
-    check.add_argument("--tol", type=float, default=DEFAULT_TOLERANCE,
+    check.add_argument("--tol", type=_tolerance, default=DEFAULT_TOLERANCE,
                        help=f"largest entry difference accepted (default {DEFAULT_TOLERANCE:g})")
     return parser
 
@@ -113,11 +177,18 @@ _NUMBER_LIST = re.compile(r"\[\s*([-+0-9.eE]+(?:,\s*[-+0-9.eE]+)*)\s*\]")
 
 
 def _json_text(data) -> str:
-    """Indented JSON with each innermost list of numbers on one line (matrices read as rows)."""
+    """Indented JSON with each innermost list of numbers on one line (matrices read as rows).
+
+    JSON has no Infinity or NaN: such a value is written as null and named, with what it was,
+    under "non_finite" (e.g. {"realised_cost": "inf"}), so a reader can tell null from absent.
+    """
     def one_line(match):
         return "[" + ", ".join(n.strip() for n in match.group(1).split(",")) + "]"
 
-    return _NUMBER_LIST.sub(one_line, json.dumps(data, indent=2)) + "\n"
+    data, replaced = json_ready(data)
+    if replaced:
+        data = {**data, "non_finite": replaced}
+    return _NUMBER_LIST.sub(one_line, json.dumps(data, indent=2, allow_nan=False)) + "\n"
 
 
 def _cmd_list(args) -> int:
@@ -138,21 +209,43 @@ def _recording_target(args, default_name: str) -> Path | None:
     """The .rrd to write, checked writable now, before any episode runs."""
     if args.no_record:
         return None
-    if args.record:
-        return check_writable(args.record)
-    path = Path(RECORDINGS_DIR) / default_name
-    path.parent.mkdir(exist_ok=True)
-    return check_writable(path)
+    if args.record is not None:
+        path = check_writable(args.record, label="--record")
+    else:
+        make_directory(RECORDINGS_DIR, label="the recordings directory")
+        path = check_writable(Path(RECORDINGS_DIR) / default_name, label="the recording")
+    args.outputs.plan(path)
+    return path
 
 
-def _write_recording(path: Path | None, runs: list[Run], spawn: bool) -> None:
+def _distinct_outputs(**paths) -> None:
+    """Two options naming one file would silently overwrite one result with the other."""
+    seen: dict[str, str] = {}
+    for option, path in paths.items():
+        if path is None:
+            continue
+        key = os.path.realpath(path)
+        if key in seen and not key.startswith("/dev/"):
+            raise UsageError(f"{seen[key]} and {option} name the same file {path}; "
+                             f"give each its own")
+        seen[key] = option
+
+
+def _write_recording(path: Path | None, runs: list[Run], args) -> None:
+    spawn, outputs = args.spawn, args.outputs
     if spawn and not _have_display():
         print("--spawn: no display here to start a viewer on; open the file instead",
               file=sys.stderr)
         spawn = False
     if path is not None:
-        write_recording(path, runs, spawn=spawn)
+        write_recording(path, runs, label="--record" if args.record is not None else None)
+        outputs.wrote(path)
         print(f"wrote {path}  (open it with: rerun {path})")
+    if spawn:
+        try:
+            show_live(runs)
+        except RuntimeError as error:
+            print(f"--spawn: no live viewer: {' '.join(str(error).split())}", file=sys.stderr)
 
 
 def _have_display() -> bool:
@@ -163,42 +256,58 @@ def _have_display() -> bool:
 def _cmd_run(args) -> int:
     scenario = _resolve(args.scenario, args)
     seed, name = args.seed, run_name(scenario, args.seed)
-    if args.json:
-        check_writable(args.json)
+    found = budget.check(scenario, twin=args.twin, record=not args.no_record)
+    if args.json is not None:
+        check_writable(args.json, label="--json")
+        args.outputs.plan(args.json)
     record_path = _recording_target(args, f"{name}.rrd")
-    if args.png:
-        directory = Path(args.png)
-        try:
-            directory.mkdir(parents=True, exist_ok=True)
-        except OSError as error:
-            raise ValueError(f"cannot create --png directory {directory}: {error.strerror}") \
-                from None
-        figure = check_writable(directory / f"{name}.png")
+    figure = None
+    if args.png is not None:
+        directory = make_directory(args.png, label="--png directory", parents=True)
+        figure = check_writable(directory / f"{name}.png", label="--png")
         require_matplotlib()  # a missing matplotlib is reported now, not after the run
-    result = run_scenario(scenario, seed=seed, twin=args.twin)
+        args.outputs.plan(figure)
+    _distinct_outputs(**{"--json": args.json, "--record": record_path, "--png": figure})
+    result = _run(scenario, seed, found, twin=args.twin)
     data = report(result)
     print(_summary_text(result, data))
-    if args.json:
-        write_text(args.json, _json_text(data))
+    if args.json is not None:
+        write_text(args.json, _json_text(data), label="--json")
+        args.outputs.wrote(args.json)
         print(f"wrote {args.json}")
-    _write_recording(record_path, [result], args.spawn)
-    if args.png:
+    _write_recording(record_path, [result], args)
+    if figure is not None:
         print(f"wrote {write_figure(result, figure)}")
+        args.outputs.wrote(figure)
     if args.strict and data["solver_failures"]:
         print(f"{PROG}: --strict: {data['solver_failures']} solver failures", file=sys.stderr)
         return 1
     return 0
 
 
+def _run(scenario: scenarios.Scenario, seed: int, found: budget.Estimate, *,
+         twin: bool = False) -> Run:
+    """run_scenario, saying first what a long run will cost and showing its progress."""
+    if found.total_seconds < budget.ANNOUNCE_AFTER:
+        return run_scenario(scenario, seed=seed, twin=twin)
+    print(f"{PROG}: {scenario.name}: {budget.describe(found)}", file=sys.stderr, flush=True)
+    setup = prepare(scenario)
+    with budget.Progress(found.physics_steps) as progress:
+        setup = dataclasses.replace(setup, plant=budget.ProgressPlant(setup.plant, progress))
+        return run_seed(setup, seed, twin=twin)
+
+
 def _cmd_compare(args) -> int:
     if len(set(args.scenarios)) != len(args.scenarios):
         raise UsageError(f"compare needs distinct scenarios, got {' '.join(args.scenarios)}")
     resolved = [_resolve(name, args) for name in args.scenarios]
+    found = [budget.check(scenario, record=not args.no_record) for scenario in resolved]
     record_path = _recording_target(
         args, f"compare-{'-'.join(args.scenarios)}-seed{args.seed}.rrd")
-    runs = [run_scenario(scenario, seed=args.seed) for scenario in resolved]
+    runs = [_run(scenario, args.seed, estimate)
+            for scenario, estimate in zip(resolved, found, strict=True)]
     print(_comparison_table(runs, [report(r) for r in runs]))
-    _write_recording(record_path, runs, args.spawn)
+    _write_recording(record_path, runs, args)
     return 0
 
 
@@ -294,21 +403,32 @@ COMMANDS = {"list": _cmd_list, "show": _cmd_show, "run": _cmd_run, "compare": _c
 
 def main(argv: list[str] | None = None) -> int:
     np.set_printoptions(precision=4, suppress=True)
+    outputs = _Outputs()
+
+    def fail(kind: str, error: BaseException | str, code: int) -> int:
+        files = outputs.report()
+        text = " ".join(str(error).split())  # one line, whatever the message held
+        print(f"{PROG}: {kind}: {text}{f' ({files})' if files else ''}", file=sys.stderr)
+        return code
+
     try:
         args = _parser().parse_args(argv)
+        args.outputs = outputs
         # OpenBLAS threads on 20 x 20 MPC matrices spin the other core and double the solve
         # time (measured 300 vs 174 us); a run is one thread, campaigns add processes.
         with threadpool_limits(limits=1, user_api="blas"):
             return COMMANDS[args.command](args)
-    except (UsageError, ValueError, FileNotFoundError) as error:
-        print(f"{PROG}: error: {error}", file=sys.stderr)
-        return 2
+    except (UsageError, ValueError, FileNotFoundError, OutputError) as error:
+        return fail("error", error, 2)
     except TrajectoryError as error:
-        print(f"{PROG}: error: {error}", file=sys.stderr)
-        return 2
+        return fail("error", error, 2)
     except ControllerError as error:
-        print(f"{PROG}: controller error: {error}", file=sys.stderr)
-        return 1
+        return fail("controller error", error, 1)
+    except OSError as error:
+        # The file system refused something no check foresaw: still one line, never a trace.
+        where = f"{error.filename}: " if error.filename else ""
+        return fail("error", f"{where}{error.strerror or error}", 2)
     except KeyboardInterrupt:
-        print(f"{PROG}: interrupted; no result file was written", file=sys.stderr)
+        print(f"{PROG}: interrupted; {outputs.report() or 'no file was written'}",
+              file=sys.stderr)
         return 130

@@ -11,24 +11,32 @@ controller call index; control-rate data only).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib.metadata
 import json
 import os
+import signal
+import threading
+import warnings
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+import rerun.chunk as rrc
 
 from harness.experiment import Run
-from harness.files import atomic_path
+from harness.files import OutputError, write_bytes
 
 APPLICATION_ID = "freeflyer-harness"
 # Arrow lengths in the 2-D view, chosen so that a_max and a typical gust (|w| / dt ~ 4 N) both
 # draw about half a metre: 1 m per unit would hide the path under the arrows.
 CONTROL_ARROW = 0.25  # m per m/s^2
 WIND_ARROW = 0.1  # m per N
+# Encoding an mpc-wind recording takes ~10 ms: a flush still busy after this long is stuck.
+FLUSH_TIMEOUT = 30.0  # s
 PACKAGES = ("freeflyer-harness", "mujoco", "numpy", "cvxpy", "clarabel", "rerun-sdk")
 
 EXECUTED = [70, 130, 230]
@@ -215,36 +223,135 @@ def blueprint(runs: list[Run], prefixes: list[str]) -> rrb.Blueprint:
 
 
 def write_recording(path: str | os.PathLike, runs: list[Run], *,
-                    prefixes: list[str] | None = None, spawn: bool = False) -> Path:
-    """Write the runs to `path` (renamed into place only when complete).
+                    prefixes: list[str] | None = None, spawn: bool = False,
+                    label: str | None = None) -> Path:
+    """Write the runs to `path`, whole or not at all.
+
+    The recording is encoded in memory (a bounded flush: never a hang), written with Python's
+    own file I/O (a full disk is an OSError, not a log line from rerun's writer thread), read
+    back to check that it is a complete .rrd, and only then renamed into place.
 
     Args:
       runs: one run, or several for a side-by-side comparison (each under /<prefix>).
       prefixes: entity roots; default "" for one run, the scenario names for several.
-      spawn: also stream to a live viewer (raises RuntimeError when none can be started).
+      spawn: afterwards, also stream the runs to a live viewer (see `show_live`).
+      label: how the user named the file (e.g. "--record"), for messages.
+
+    Raises:
+      OutputError: the file cannot be written or is incomplete; nothing is left under `path`.
+      RuntimeError: with spawn, no viewer could be started (the file is written by then).
     """
-    if prefixes is None:
-        prefixes = [""] if len(runs) == 1 else [run.scenario.name for run in runs]
-    path = Path(path)
+    prefixes = _prefixes(runs, prefixes)
+    data = encode(runs, prefixes=prefixes, label=label or str(path))
+    target = write_bytes(path, data, label=label, verify=check_complete)
+    if spawn:
+        show_live(runs, prefixes=prefixes)
+    return target
+
+
+def _prefixes(runs: list[Run], prefixes: list[str] | None) -> list[str]:
+    if prefixes is not None:
+        return prefixes
+    return [""] if len(runs) == 1 else [run.scenario.name for run in runs]
+
+
+def _recording_id(runs: list[Run]) -> str:
     first = runs[0]
-    recording_id = f"{'+'.join(r.scenario.name for r in runs)}-{first.scenario.sim.plant}" \
-                   f"-seed{first.seed}"
-    stream = rr.RecordingStream(APPLICATION_ID, recording_id=recording_id)
-    view = blueprint(runs, prefixes)
-    with atomic_path(path) as tmp:
-        sinks = [rr.FileSink(str(tmp))]
-        if spawn:
-            stream.spawn(connect=False)
-            sinks.append(rr.GrpcSink())
-        stream.set_sinks(*sinks, default_blueprint=view)
-        stream.send_recording_name(recording_id)
-        stream.send_property("harness", rr.AnyValues(
-            scenarios=[r.scenario.name for r in runs], seed=first.seed,
-            controllers=[r.scenario.controller for r in runs],
-            config=json.dumps([r.scenario.to_dict() for r in runs]),
-            versions=json.dumps(versions())))
-        for run, prefix in zip(runs, prefixes, strict=True):
-            stream.set_time("sim_time", duration=0.0)
-            log_run(stream, run, prefix=prefix)
-        stream.disconnect()  # flushes: the file is complete before it is renamed into place
-    return path
+    return f"{'+'.join(r.scenario.name for r in runs)}-{first.scenario.sim.plant}" \
+           f"-seed{first.seed}"
+
+
+def _log_all(stream: rr.RecordingStream, runs: list[Run], prefixes: list[str]) -> None:
+    first = runs[0]
+    stream.send_recording_name(_recording_id(runs))
+    stream.send_property("harness", rr.AnyValues(
+        scenarios=[r.scenario.name for r in runs], seed=first.seed,
+        controllers=[r.scenario.controller for r in runs],
+        config=json.dumps([r.scenario.to_dict() for r in runs]),
+        versions=json.dumps(versions())))
+    for run, prefix in zip(runs, prefixes, strict=True):
+        stream.set_time("sim_time", duration=0.0)
+        log_run(stream, run, prefix=prefix)
+
+
+def encode(runs: list[Run], *, prefixes: list[str] | None = None,
+           label: str = "the recording") -> bytes:
+    """The .rrd bytes of the runs, with the blueprint.
+
+    Raises:
+      OutputError: rerun did not finish encoding within FLUSH_TIMEOUT seconds.
+    """
+    prefixes = _prefixes(runs, prefixes)
+    stream = rr.RecordingStream(APPLICATION_ID, recording_id=_recording_id(runs))
+    try:
+        sink = stream.binary_stream()
+        stream.set_sinks(sink, default_blueprint=blueprint(runs, prefixes))
+        _log_all(stream, runs, prefixes)
+        try:
+            data = sink.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT)
+        except RuntimeError as error:
+            raise OutputError(f"cannot write {label}: rerun did not finish encoding within "
+                              f"{FLUSH_TIMEOUT:g} s ({' '.join(str(error).split())})") from None
+    finally:
+        # Ctrl-C held back while rerun tears the stream down: a KeyboardInterrupt inside
+        # disconnect() or the stream's __del__ would be printed as "Exception ignored" and lost.
+        with interrupts_deferred():
+            stream.disconnect()
+            del stream
+    if not data:
+        raise OutputError(f"cannot write {label}: rerun encoded no data")
+    return data
+
+
+def check_complete(path: str | os.PathLike) -> None:
+    """Raise unless `path` reads back as a complete recording (a footer and a manifest are
+    written last, so a truncated file has neither)."""
+    with warnings.catch_warnings():
+        # A file without a footer is read as "legacy" with a warning: here it is an error.
+        warnings.simplefilter("error")
+        try:
+            reader = rrc.RrdReader(path)
+            if not reader.recordings():
+                raise OutputError(f"{path}: no recording in the written file")
+            reader.store()  # reads the manifest, which is the footer's
+        except (RuntimeError, ValueError, Warning) as error:
+            raise OutputError(f"the written file is not a complete recording: "
+                              f"{' '.join(str(error).split())}") from None
+
+
+def show_live(runs: list[Run], *, prefixes: list[str] | None = None) -> None:
+    """Stream the runs to a newly spawned Rerun viewer, on a stream of its own: a viewer that
+    is slow or never connects costs at most FLUSH_TIMEOUT and never touches the file.
+
+    Raises:
+      RuntimeError: no viewer could be started or it did not take the data in time.
+    """
+    prefixes = _prefixes(runs, prefixes)
+    stream = rr.RecordingStream(APPLICATION_ID, recording_id=_recording_id(runs))
+    try:
+        stream.spawn(connect=False)
+        stream.set_sinks(rr.GrpcSink(), default_blueprint=blueprint(runs, prefixes))
+        _log_all(stream, runs, prefixes)
+        stream.flush(timeout_sec=FLUSH_TIMEOUT)
+    finally:
+        # Ctrl-C held back while rerun tears the stream down: a KeyboardInterrupt inside
+        # disconnect() or the stream's __del__ would be printed as "Exception ignored" and lost.
+        with interrupts_deferred():
+            stream.disconnect()
+            del stream
+
+
+@contextlib.contextmanager
+def interrupts_deferred() -> Iterator[None]:
+    """Hold SIGINT for the block and raise KeyboardInterrupt after it if one came."""
+    if threading.current_thread() is not threading.main_thread():
+        yield  # only the main thread receives signals
+        return
+    received = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if received:
+        raise KeyboardInterrupt

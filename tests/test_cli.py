@@ -1,4 +1,5 @@
 import json
+import os
 import subprocess
 import sys
 
@@ -77,6 +78,27 @@ def test_a_users_controller_runs_by_import_path(capsys, tmp_path):
     (["run", "lqr-wind", "--json", "/nonexistent-dir/x.json"], "does not exist"),
     (["run", "lqr-wind", "--seed", "x"], "invalid int value"),
     (["frobnicate"], "invalid choice"),
+    (["run", "lqr-wind", "--seed", "-1"], "argument --seed: must be an integer >= 0, got -1"),
+    (["check-model", "--tol", "-1"], "argument --tol: must be a finite number > 0, got -1"),
+    (["check-model", "--tol", "nan"], "argument --tol: must be a finite number > 0, got nan"),
+    (["run", "lqr-wind", "--json", ""], "--json: an empty path names no file"),
+    (["run", "lqr-wind", "--record", ""], "--record: an empty path names no file"),
+    (["run", "lqr-wind", "--json", "same", "--record", "same"],
+     "--json and --record name the same file same"),
+    (["run", "lqr-wind", "--json", "a" * 300], "cannot write --json aaaa"),
+    (["run", "lqr-wind", "--seed", "9" * 300], "File name too long"),
+    (["run", "lqr-wind", "--sim", "analytic", "--set", "task.x_start=[1e6,0,0,0]", "--set",
+      "task.a_max=1e6"], "failed numerically (status 'infeasible') though the problem is "
+                         "feasible (a_max >= 1.54e+05"),
+    (["run", "lqr-wind", "--set", "task.dt=1e300"], "task.dt=1e+300 / sim.timestep=0.001 = "
+                                                    "1e+303 physics steps per interval"),
+    (["run", "mpc-wind", "--set", "sim.timestep=1e-12"], "sim.timestep=1e-12 = 1e+11 physics"),
+    (["run", "mpc-wind", "--no-record", "--set", "steps=10000000000"],
+     "x steps=1e+10 intervals: 1e+12 physics steps need ~100 TB of memory, over the limit"),
+    (["run", "mpc-wind", "--set", "mpc.horizon=100000000"],
+     "mpc.horizon=100000000: the condensed MPC's (2N)^2 and (4N)(2N) matrices need"),
+    (["run", "mpc-wind", "--set", "task.K=99999999999999999999999"],
+     "x task.K + 1 = 1e+23 intervals: 1e+25 physics steps need"),
 ])
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, message):
     code, out, err = run_cli(capsys, *argv)
@@ -123,3 +145,137 @@ def test_strict_turns_solver_failures_into_exit_1(capsys, tmp_path):
     capsys.readouterr()
     assert main(argv + ["--strict"]) == 1
     assert "17 solver failures" in capsys.readouterr().err
+
+
+def test_the_budget_refuses_before_anything_is_built(capsys, monkeypatch):
+    import harness.cli as cli
+
+    monkeypatch.setattr(cli, "run_scenario", lambda *a, **k: pytest.fail("episode ran"))
+    monkeypatch.setattr(cli, "prepare", lambda *a, **k: pytest.fail("set-up ran"))
+    assert main(["run", "mpc-wind", "--set", "sim.timestep=1e-7"]) == 2
+    assert "at most" in capsys.readouterr().err
+
+
+def test_a_long_run_is_announced_and_shows_progress(capsys, monkeypatch, tmp_path):
+    import harness.budget as budget
+
+    path = tmp_path / "long.json"
+    argv = ["run", "mpc-wind", "--sim", "analytic", "--no-record", "--json", str(path)]
+    assert main(argv) == 0
+    plain = json.loads(path.read_text())
+    assert "progress" not in capsys.readouterr().err
+    monkeypatch.setattr(budget, "ANNOUNCE_AFTER", 0.0)  # as if the run were a long one
+    assert main(argv) == 0
+    err = capsys.readouterr().err
+    assert "mpc-wind: this run is estimated at" in err
+    lines = [line for line in err.splitlines() if line.startswith("progress: ")]
+    assert 5 <= len(lines) <= 10 and lines[-1].startswith("progress: 100% of 5.1e+03 physics")
+    watched = json.loads(path.read_text())
+    assert watched["final_state"] == plain["final_state"]  # watching changes nothing
+
+
+def test_json_has_no_bare_infinity_and_says_what_was_null():
+    from harness.cli import _json_text
+
+    text = _json_text({"realised_cost": float("inf"), "model_residual": {"max": float("nan")}})
+
+    def refuse(name):
+        raise AssertionError(f"bare {name} in the JSON")
+
+    data = json.loads(text, parse_constant=refuse)
+    assert data["realised_cost"] is None and data["model_residual"]["max"] is None
+    assert data["non_finite"] == {"realised_cost": "inf", "model_residual.max": "nan"}
+
+
+def test_a_file_where_the_recordings_directory_goes_is_one_line(tmp_path):
+    (tmp_path / "recordings").write_text("")
+    result = subprocess.run([sys.executable, "-m", "harness", "run", "lqr-nominal", "--sim",
+                             "analytic"], capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 2
+    assert result.stderr == ("python -m harness: error: cannot create the recordings directory "
+                             "recordings: a file of that name is in the way\n")
+
+
+@pytest.fixture
+def read_only_directory(tmp_path):
+    """A directory this process cannot write: a read-only tmpfs for root (who ignores mode
+    bits), mode 0555 for anyone else."""
+    directory = tmp_path / "ro"
+    directory.mkdir()
+    if os.geteuid() != 0:
+        directory.chmod(0o555)
+        yield directory
+        directory.chmod(0o755)
+        return
+    if subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(directory)],
+                      capture_output=True).returncode != 0:
+        pytest.skip("cannot make a read-only directory here")
+    try:
+        yield directory
+    finally:
+        os.chdir(tmp_path)  # a test may have gone into it: a busy mount does not unmount
+        subprocess.run(["umount", str(directory)], check=True)
+
+
+def test_a_read_only_working_directory_is_one_line(read_only_directory, capsys, monkeypatch):
+    monkeypatch.chdir(read_only_directory)
+    assert main(["run", "lqr-nominal", "--sim", "analytic", "--json", "out.json"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot write --json out.json:" in err
+    assert main(["run", "lqr-nominal", "--sim", "analytic"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "cannot create the recordings directory recordings" in err
+
+
+def test_a_full_disk_on_json_is_one_line_and_names_what_was_written(capsys, tmp_path,
+                                                                    monkeypatch):
+    import harness.files as files
+
+    real = files.write_bytes
+
+    def full_for_json(path, data, **kwargs):
+        if str(path).endswith(".json"):
+            raise files.OutputError(f"cannot write --json {path}: No space left on device")
+        return real(path, data, **kwargs)
+
+    monkeypatch.setattr(files, "write_bytes", full_for_json)
+    png = tmp_path / "figs"
+    code, out, err = run_cli(capsys, "run", "lqr-nominal", "--sim", "analytic", "--no-record",
+                             "--json", "out.json", "--png", str(png))
+    assert code == 2
+    assert err == ("python -m harness: error: cannot write --json out.json: No space left on "
+                   f"device (not written: out.json, {png / 'lqr-nominal-analytic-seed0.png'})\n")
+
+
+INTERRUPTED_EPISODE = """
+import os, signal, sys
+import harness.experiment as experiment
+from harness.cli import main
+
+original = experiment.run_seed
+def interrupted(*args, **kwargs):
+    os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C, mid-episode
+    return original(*args, **kwargs)
+experiment.run_seed = interrupted
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_during_the_episode_exits_130_and_says_nothing_was_written(tmp_path):
+    result = subprocess.run([sys.executable, "-c", INTERRUPTED_EPISODE, "run", "lqr-nominal",
+                             "--sim", "analytic", "--json", "out.json"],
+                            capture_output=True, text=True, cwd=tmp_path)
+    assert result.returncode == 130
+    assert result.stderr == ("python -m harness: interrupted; not written: out.json, "
+                             "recordings/lqr-nominal-analytic-seed0.rrd\n")
+
+
+def test_an_unforeseen_os_error_is_still_one_line(capsys, monkeypatch):
+    import harness.cli as cli
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied", "somewhere")
+
+    monkeypatch.setattr(cli, "run_scenario", refuse)
+    code, _, err = run_cli(capsys, "run", "lqr-nominal", "--sim", "analytic", "--no-record")
+    assert code == 2 and err == "python -m harness: error: somewhere: Permission denied\n"

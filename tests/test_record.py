@@ -131,17 +131,19 @@ def test_a_failed_write_leaves_nothing(tmp_path, mpc_run, monkeypatch):
 
 
 KILLED_WRITER = """
-import sys, time
+import os, sys, time
 import harness.record as record
 from harness import scenarios
 from harness.experiment import run_scenario
 
-original = record.log_run
-def slow(*args, **kwargs):
-    original(*args, **kwargs)
+# Stop once the bytes are in the temporary file, before the rename: the latest moment a kill
+# can come, with the most of the recording on disk.
+original = os.fsync
+def slow(fd):
+    original(fd)
     print("logging", flush=True)
     time.sleep(60)
-record.log_run = slow
+os.fsync = slow
 run = run_scenario(scenarios.get("lqr-nominal"), seed=0)
 record.write_recording(sys.argv[1], [run])
 """
@@ -187,3 +189,112 @@ def test_a_users_horizon_of_varying_length_is_recorded(tmp_path):
     path = write_recording(tmp_path / "shrinking.rrd", [run])
     strips = column(read(path)[0]["/world/horizon"], "LineStrips2D:strips")
     assert [len(s[0]) for s in strips[:3]] == [52, 51, 50]
+
+
+@pytest.fixture(scope="module")
+def nominal_run():
+    return run_scenario(scenarios.with_overrides(scenarios.get("lqr-nominal"),
+                                                 ["sim.plant=analytic"]), seed=0)
+
+
+def test_a_full_disk_is_one_line_exit_2_and_no_file(tmp_path, monkeypatch, capsys):
+    import harness.files as files
+
+    def fsync(fd):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(files.os, "fsync", fsync)
+    path = tmp_path / "x.rrd"
+    assert main(["run", "lqr-nominal", "--sim", "analytic", "--record", str(path)]) == 2
+    out, err = capsys.readouterr()
+    assert f"wrote {path}" not in out
+    assert err.count("\n") == 1 and "No space left on device" in err and "--record" in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_incomplete_encoding_is_never_renamed_into_place(tmp_path, nominal_run, monkeypatch):
+    import harness.record as record
+
+    whole = record.encode([nominal_run])
+    monkeypatch.setattr(record, "encode", lambda *a, **k: whole[:-20])  # footer cut off
+    with pytest.raises(ValueError, match="not a complete recording"):
+        write_recording(tmp_path / "x.rrd", [nominal_run])
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_flush_is_bounded_and_a_timeout_is_an_error(tmp_path, nominal_run, monkeypatch):
+    import rerun as rr
+
+    import harness.record as record
+
+    asked = {}
+
+    def stuck(self, *, flush=True, flush_timeout_sec=float("inf")):
+        asked["timeout"] = flush_timeout_sec
+        raise RuntimeError("flush timed out")  # what rerun raises when the timeout passes
+
+    monkeypatch.setattr(rr.BinaryStream, "read", stuck)
+    with pytest.raises(ValueError, match="did not finish encoding within 30 s"):
+        write_recording(tmp_path / "x.rrd", [nominal_run])
+    assert asked["timeout"] == record.FLUSH_TIMEOUT < float("inf")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.fixture
+def tiny_disk(tmp_path):
+    """A 64 kB tmpfs: a real full disk (root only; skipped where mount is not permitted)."""
+    mount = tmp_path / "tiny"
+    mount.mkdir()
+    result = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(mount)],
+                            capture_output=True)
+    if result.returncode != 0:
+        pytest.skip("cannot mount a tmpfs here")
+    try:
+        yield mount
+    finally:
+        subprocess.run(["umount", str(mount)], check=True)
+
+
+def test_a_recording_on_a_real_full_disk_is_not_left_truncated(tiny_disk):
+    old = tiny_disk / "x.rrd"
+    old.write_bytes(b"the previous recording")
+    result = subprocess.run([sys.executable, "-m", "harness", "run", "lqr-nominal", "--sim",
+                             "analytic", "--record", str(old)], capture_output=True, text=True,
+                            cwd=ROOT, timeout=120)
+    assert result.returncode == 2
+    assert result.stderr.count("\n") == 1 and "No space left on device" in result.stderr
+    assert "wrote" not in result.stdout
+    assert old.read_bytes() == b"the previous recording"
+    assert [p.name for p in tiny_disk.iterdir()] == ["x.rrd"]
+
+
+INTERRUPTED_TEARDOWN = """
+import os, signal, sys
+import rerun as rr
+from harness.cli import main
+
+# Ctrl-C landing inside the recording stream's __del__ (its last flush): Python prints such an
+# exception as "Exception ignored" and carries on, so the interrupt would be lost.
+original = rr.RecordingStream.__init__
+def init(self, *args, **kwargs):
+    original(self, *args, **kwargs)
+    flush = self._flush
+    def interrupted(**kwargs):
+        flush(**kwargs)
+        os.kill(os.getpid(), signal.SIGINT)
+    self._flush = interrupted
+rr.RecordingStream.__init__ = init
+sys.exit(main(sys.argv[1:]))
+"""
+
+
+def test_ctrl_c_in_a_streams_teardown_is_reported_not_swallowed(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-c", INTERRUPTED_TEARDOWN, "run", "lqr-nominal", "--sim", "analytic",
+         "--json", "out.json", "--record", "out.rrd"],
+        capture_output=True, text=True, cwd=tmp_path, timeout=120,
+        env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert result.returncode == 130, result.stderr
+    assert result.stderr == ("python -m harness: interrupted; wrote out.json; not written: "
+                             "out.rrd\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]

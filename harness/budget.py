@@ -6,8 +6,9 @@ estimate; `Progress` shows how far a long episode has got. Call `check` before b
 a controller or a plant: what it refuses would otherwise end in MemoryError, OverflowError or
 minutes without output.
 
-The figures are measured on this project's code (the tests hold them to the measured
-ballpark) and are meant to within a factor of ~2: enough to tell 100 MB from 100 TB.
+The constants were measured on this project's code (peak RSS and wall time of runs at a few
+sizes, on the 2-core machine) and are meant to within a factor of ~2: enough to tell 100 MB
+from 100 TB, not to plan a cluster.
 """
 
 from __future__ import annotations

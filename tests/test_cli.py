@@ -187,13 +187,12 @@ def test_json_has_no_bare_infinity_and_says_what_was_null():
     assert data["non_finite"] == {"realised_cost": "inf", "model_residual.max": "nan"}
 
 
-def test_a_file_where_the_recordings_directory_goes_is_one_line(tmp_path):
+def test_a_file_where_the_recordings_directory_goes_is_one_line(tmp_path, capsys):
     (tmp_path / "recordings").write_text("")
-    result = subprocess.run([sys.executable, "-m", "harness", "run", "lqr-nominal", "--sim",
-                             "analytic"], capture_output=True, text=True, cwd=tmp_path)
-    assert result.returncode == 2
-    assert result.stderr == ("python -m harness: error: cannot create the recordings directory "
-                             "recordings: a file of that name is in the way\n")
+    code, _, err = run_cli(capsys, "run", "lqr-nominal", "--sim", "analytic")
+    assert code == 2
+    assert err == ("python -m harness: error: cannot create the recordings directory "
+                   "recordings: a file of that name is in the way\n")
 
 
 @pytest.fixture

@@ -18,6 +18,7 @@ from threadpoolctl import threadpool_limits
 
 from controllers.trajectory import TrajectoryError
 from harness import scenarios
+from harness.campaign import command as campaign_command
 from harness.conformance import DEFAULT_TOLERANCE, check_model
 from harness.experiment import Run, build_plant, run_name, run_scenario
 from harness.files import check_writable, write_text
@@ -86,6 +87,36 @@ def _parser() -> argparse.ArgumentParser:
     scenario_options(compare, several=True)
     compare.add_argument("--seed", type=int, default=0, help="wind seed (default 0)")
     recording_options(compare)
+
+    campaign = commands.add_parser(
+        "campaign", help="run scenarios (and sweeps of config keys) on many wind seeds in "
+        "parallel; print medians, success rates and paired comparisons with 95%% intervals")
+    scenario_options(campaign, several=True)
+    campaign.add_argument("--seeds", type=int, required=True, metavar="N",
+                          help="wind seeds per configuration: S .. S+N-1, the same for all")
+    campaign.add_argument("--first-seed", type=int, default=0, metavar="S",
+                          help="first wind seed (default 0)")
+    campaign.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...",
+                          help="run every value of a config key (repeatable: the cartesian "
+                          "product)")
+    where = campaign.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="W",
+                       help="worker processes (default: the number of cores)")
+    where.add_argument("--dask", metavar="ADDRESS|local", help="run on Dask: 'local' starts a "
+                       "LocalCluster here, tcp://HOST:PORT uses a running scheduler (needs "
+                       "pip install -e '.[dask]')")
+    campaign.add_argument("--out", metavar="DIR", help="campaign directory (default "
+                          "recordings/campaigns/<scenarios, sweeps and seeds>)")
+    campaign.add_argument("--resume", action="store_true",
+                          help="continue the campaign in DIR: skip the episodes already there")
+    campaign.add_argument("--radius", type=float, default=0.5, metavar="R",
+                          help="success radius around the goal in m (default 0.5)")
+    campaign.add_argument("--no-record", action="store_true",
+                          help="write no campaign.rrd")
+    campaign.add_argument("--png", action="store_true", help="also write the ECDF of the final "
+                          "error and, for a sweep, success rate against the swept value")
+    campaign.add_argument("--json", metavar="PATH", help="also write the summary here")
+    campaign.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
     check = commands.add_parser("check-model", help="is an MJCF plant the planning model? "
                                 "Linearise one control interval and compare with (A_d, B_d)")
@@ -202,6 +233,15 @@ def _cmd_compare(args) -> int:
     return 0
 
 
+def _cmd_campaign(args) -> int:
+    return campaign_command(
+        names=args.scenarios, seeds=args.seeds, first_seed=args.first_seed, sweeps=args.sweep,
+        overrides=args.overrides, sim=args.sim, controller=args.controller,
+        workers=args.workers, dask=args.dask, out=args.out, resume=args.resume,
+        radius=args.radius, record=not args.no_record, png=args.png, json_path=args.json,
+        quiet=args.quiet)
+
+
 def _cmd_check_model(args) -> int:
     scenario = scenarios.with_overrides(scenarios.get(args.scenario), args.overrides)
     if args.mjcf:
@@ -289,7 +329,7 @@ def _comparison_table(runs: list[Run], reports: list[dict]) -> str:
 
 
 COMMANDS = {"list": _cmd_list, "show": _cmd_show, "run": _cmd_run, "compare": _cmd_compare,
-            "check-model": _cmd_check_model}
+            "campaign": _cmd_campaign, "check-model": _cmd_check_model}
 
 
 def main(argv: list[str] | None = None) -> int:

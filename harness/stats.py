@@ -1,0 +1,290 @@
+"""Summaries and paired comparisons of campaign rows; scipy.stats does the statistics.
+
+95 % intervals: scipy.stats.bootstrap (BCa, a fixed generator, so the same rows always give the
+same intervals) for medians and the p90, Wilson's interval from scipy.stats.binomtest for
+success rates, scipy.stats.wilcoxon for paired tests. Nothing here estimates anything scipy has
+an estimator for; this module only chooses, labels and prints.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+from scipy import stats
+
+CONFIDENCE = 0.95
+# 4 999 resamples put the Monte Carlo error of a 95 % BCa endpoint well under a tenth of the
+# interval's width on these sample sizes, at a quarter of the default's cost on 1 000 rows.
+RESAMPLES = 4999
+BOOTSTRAP_SEED = 20261212
+WORST = 3  # seeds named per configuration in the summary
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """A statistic and its 95 % interval (ci None when there is too little data for one)."""
+
+    value: float | None
+    ci: tuple[float, float] | None
+
+    def to_dict(self, name: str = "value") -> dict:
+        return {name: self.value, f"{name}_ci" if name != "value" else "ci":
+                None if self.ci is None else list(self.ci)}
+
+
+def _finite(values) -> np.ndarray:
+    values = np.asarray(values, dtype=float)
+    return values[np.isfinite(values)]
+
+
+def bootstrap(values, statistic: Callable[..., np.ndarray]) -> Estimate:
+    """statistic(values) and its BCa bootstrap interval.
+
+    Args:
+      values: (n,) samples (NaN dropped).
+      statistic: vectorised, statistic(x, axis=-1).
+    """
+    values = _finite(values)
+    if len(values) == 0:
+        return Estimate(None, None)
+    value = float(statistic(values, axis=-1))
+    if len(values) < 3 or np.ptp(values) == 0:
+        # Nothing to resample: one value, or all equal (the interval is that value).
+        return Estimate(value, (value, value) if len(values) >= 3 else None)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", stats.DegenerateDataWarning)
+        result = stats.bootstrap((values,), statistic, confidence_level=CONFIDENCE,
+                                 n_resamples=RESAMPLES, method="BCa", vectorized=True,
+                                 rng=np.random.default_rng(BOOTSTRAP_SEED))
+    low, high = result.confidence_interval
+    if not (np.isfinite(low) and np.isfinite(high)):
+        return Estimate(value, None)
+    return Estimate(value, (float(low), float(high)))
+
+
+def median(values) -> Estimate:
+    return bootstrap(values, np.median)
+
+
+def percentile(values, q: float) -> Estimate:
+    return bootstrap(values, lambda x, axis: np.percentile(x, q, axis=axis))
+
+
+def rate(successes: int, n: int) -> Estimate:
+    """successes / n with Wilson's 95 % interval."""
+    if n == 0:
+        return Estimate(None, None)
+    interval = stats.binomtest(int(successes), int(n)).proportion_ci(
+        confidence_level=CONFIDENCE, method="wilson")
+    return Estimate(successes / n, (float(interval.low), float(interval.high)))
+
+
+def paired(a, b) -> dict:
+    """a - b on the same seeds: median difference with its interval, Wilcoxon's signed-rank p
+    and how often a is smaller (better, for an error). NaN pairs (error rows) are dropped.
+
+    Args:
+      a, b: (n,) values of two configurations, aligned by seed.
+    """
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    keep = np.isfinite(a) & np.isfinite(b)
+    a, b = a[keep], b[keep]
+    difference = median(a - b)
+    p = None
+    if len(a) and np.any(a != b):
+        p = float(stats.wilcoxon(a, b).pvalue)
+    return {"n": int(len(a)), "median_difference": difference.value,
+            "median_difference_ci": None if difference.ci is None else list(difference.ci),
+            "wilcoxon_p": p,
+            "a_better_fraction": float(np.mean(a < b)) if len(a) else None}
+
+
+# ---------------------------------------------------------------------------------------------
+# A campaign's summary
+
+
+def _column(table: pa.Table, name: str) -> np.ndarray:
+    """A numeric column as floats, null as NaN (absent: all NaN)."""
+    if name not in table.column_names:
+        return np.full(table.num_rows, np.nan)
+    return np.asarray(table.column(name).to_numpy(zero_copy_only=False), dtype=float)
+
+
+def _by_seed(table: pa.Table, name: str, seeds: range) -> np.ndarray:
+    """(len(seeds),) values of a column by seed, NaN where the seed has no row or value."""
+    out = np.full(len(seeds), np.nan)
+    index = np.asarray(table.column("seed").to_numpy()) - seeds.start
+    out[index] = _column(table, name)
+    return out
+
+
+def summarize(rows: pa.Table, configs: Sequence, *, seeds: range,
+              radius: float, episodes_run: int | None = None,
+              elapsed_s: float | None = None) -> dict:
+    """The summary.json of a campaign (see the README's Campaigns section for its keys).
+
+    Args:
+      rows: the campaign's rows for `configs` and `seeds` (harness.campaign.requested_rows).
+      configs: harness.campaign.Configuration, in campaign order; the first is the baseline of
+        the paired comparisons.
+      radius: success is a final position error <= radius; an error row is not a success.
+    """
+    per_config, errors_by_seed = [], []
+    for config in configs:
+        table = rows.filter(pc.equal(rows.column("config_hash"), config.config_hash))
+        per_config.append(_summarize_config(table, config, radius))
+        errors_by_seed.append(_by_seed(table, "final_position_error", seeds))
+    comparisons = []
+    for config, errors in zip(configs[1:], errors_by_seed[1:], strict=True):
+        comparisons.append({"a": config.label, "b": configs[0].label,
+                            "metric": "final_position_error",
+                            **paired(errors, errors_by_seed[0])})
+    episodes = int(rows.num_rows)
+    return {"configs": per_config, "paired": comparisons, "radius": radius,
+            "seeds": [seeds.start, seeds.stop - 1], "episodes": episodes,
+            "episodes_run": episodes_run, "elapsed_s": elapsed_s,
+            "episodes_per_s": (episodes_run / elapsed_s if episodes_run and elapsed_s
+                               else None)}
+
+
+def _summarize_config(table: pa.Table, config, radius: float) -> dict:
+    error = table.column("error").to_pylist()
+    failed = np.array([e is not None for e in error], dtype=bool)
+    final = _column(table, "final_position_error")
+    n = table.num_rows
+    ok = final[~failed]
+    successes = int(np.count_nonzero(ok <= radius))
+    middle, p90 = median(ok), percentile(ok, 90)
+    cost = median(_column(table, "realised_cost")[~failed])
+    violations = _column(table, "bound_violation_steps")
+    solver = _column(table, "solver_failures")
+    solve = np.array([])
+    if "step_solve_ms" in table.column_names and n:
+        solve = _finite(pc.list_flatten(table.column("step_solve_ms")).to_numpy(
+            zero_copy_only=False))
+    max_norm = _column(table, "max_control_norm")
+    return {
+        "config": config.label, "scenario": config.scenario.name,
+        "overrides": list(config.overrides), "sweep": dict(config.sweep),
+        "config_hash": config.config_hash, "n": int(n), "errors": int(failed.sum()),
+        "final_position_error": {**middle.to_dict("median"), **p90.to_dict("p90"),
+                                 "mean": float(ok.mean()) if len(ok) else None},
+        "success_rate": {"radius": radius, **rate(successes, n).to_dict()},
+        "realised_cost": cost.to_dict("median"),
+        "max_control_norm": _max(max_norm),
+        "bound_violation_episodes": int(np.count_nonzero(violations > 0)),
+        "solver_failures": int(np.nansum(solver)),
+        "solve_ms": {"median": float(np.median(solve)) if len(solve) else None,
+                     "p99": float(np.percentile(solve, 99)) if len(solve) else None},
+        "worst": worst_seeds(table, config),
+    }
+
+
+def _max(values: np.ndarray) -> float | None:
+    values = _finite(values)
+    return float(values.max()) if len(values) else None
+
+
+def worst_seeds(table: pa.Table, config, *, count: int = WORST) -> list[dict]:
+    """Error rows first, then bound violations, solver failures, then the largest final
+    errors; each with the command that replays and records it."""
+    seeds = table.column("seed").to_pylist()
+    errors = table.column("error").to_pylist()
+    final = _column(table, "final_position_error")
+    violations = np.nan_to_num(_column(table, "bound_violation_steps"))
+    failures = np.nan_to_num(_column(table, "solver_failures"))
+    ranked = sorted(range(len(seeds)), key=lambda i: (
+        errors[i] is None, violations[i] == 0, failures[i] == 0,
+        -(final[i] if np.isfinite(final[i]) else math.inf), seeds[i]))
+    out = []
+    for i in ranked[:count]:
+        if errors[i] is not None:
+            why = f"error: {errors[i]}"
+        elif violations[i]:
+            why = f"bound violated on {int(violations[i])} physics steps"
+        elif failures[i]:
+            why = f"{int(failures[i])} solver failures"
+        else:
+            why = "largest final error"
+        out.append({"seed": seeds[i],
+                    "final_position_error": float(final[i]) if np.isfinite(final[i]) else None,
+                    "why": why, "command": config.replay_command(seeds[i])})
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# The printed table
+
+
+def _number(value, digits: int = 3) -> str:
+    return "-" if value is None else f"{value:.{digits}g}"
+
+
+def _fixed(value) -> str:
+    return "-" if value is None else f"{value:.4f}"
+
+
+def _interval(value, ci, *, percent: bool = False) -> str:
+    if value is None:
+        return "-"
+    if percent:
+        text = f"{100 * value:.1f}%"
+        return text if ci is None else f"{text} [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
+    text = f"{value:.3g}"
+    return text if ci is None else f"{text} [{ci[0]:.3g}, {ci[1]:.3g}]"
+
+
+def summary_table(summary: dict) -> str:
+    """The summary as printed by `campaign`: one line per configuration, the paired
+    comparisons, the worst seeds with their replay commands, the throughput."""
+    radius = summary["radius"]
+    header = ["config", "n", "errors", "median final error [m] (95% CI)",
+              "p90 [m] (95% CI)", f"within {radius:g} m (95% CI)", "median cost",
+              "max ||u||", "bound viol.", "solver fail.", "solve ms med/p99"]
+    table = [header]
+    for c in summary["configs"]:
+        error = c["final_position_error"]
+        solve = c["solve_ms"]
+        table.append([
+            c["config"], str(c["n"]), str(c["errors"]),
+            _interval(error["median"], error["median_ci"]),
+            _interval(error["p90"], error["p90_ci"]),
+            _interval(c["success_rate"]["value"], c["success_rate"]["ci"], percent=True),
+            _number(c["realised_cost"]["median"], 5), _fixed(c["max_control_norm"]),
+            str(c["bound_violation_episodes"]), str(c["solver_failures"]),
+            "-" if solve["median"] is None else f"{solve['median']:.2f}/{solve['p99']:.2f}"])
+    widths = [max(len(row[i]) for row in table) for i in range(len(header))]
+    lines = ["  ".join(cell.ljust(w) if i == 0 else cell.rjust(w)
+                       for i, (cell, w) in enumerate(zip(row, widths, strict=True)))
+             for row in table]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    if summary["paired"]:
+        lines += ["", "paired on the same seeds, final position error a - b:"]
+        for p in summary["paired"]:
+            ci = p["median_difference_ci"]
+            lines.append(
+                f"  {p['a']}  vs  {p['b']}: median difference "
+                f"{_number(p['median_difference'])} m"
+                + ("" if ci is None else f" [{ci[0]:.3g}, {ci[1]:.3g}]")
+                + f", a closer on {_number(100 * (p['a_better_fraction'] or 0), 3)}% of "
+                  f"{p['n']} seeds, Wilcoxon p = {_number(p['wilcoxon_p'], 2)}")
+    lines += ["", "worst seeds (replay and record one with its command):"]
+    for c in summary["configs"]:
+        for w in c["worst"]:
+            error = "" if w["final_position_error"] is None else \
+                f", final error {w['final_position_error']:.3g} m"
+            lines.append(f"  {c['config']} seed {w['seed']}: {w['why']}{error}")
+            lines.append(f"    {w['command']}")
+    rate_text = "" if summary["episodes_per_s"] is None else \
+        f" ({summary['episodes_per_s']:.1f} episodes/s)"
+    elapsed = summary["elapsed_s"]
+    lines += ["", f"{summary['episodes']} episodes, seeds {summary['seeds'][0]}-"
+                  f"{summary['seeds'][1]}; {summary['episodes_run']} run now in "
+                  f"{_number(elapsed)} s{rate_text}"]
+    return "\n".join(lines)

@@ -451,7 +451,7 @@ class PartWriter:
         self.flush_rows, self.flush_seconds = flush_rows, flush_seconds
         self.rows: list[dict] = []
         self.since: float | None = None
-        existing = [int(p.name.split("-")[1]) for p in _parts(directory)]
+        existing = [int(p.stem.split("-")[1]) for p in _parts(directory)]
         self.next_part = max(existing, default=-1) + 1
         self.written = 0
 
@@ -552,6 +552,14 @@ def start_method() -> str:
     return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
 
 
+def _preloaded_context() -> multiprocessing.context.BaseContext:
+    context = multiprocessing.get_context(start_method())
+    if context.get_start_method() == "forkserver":
+        # Takes effect when the fork server starts (once per process).
+        context.set_forkserver_preload(["harness.campaign", "harness.plants.mujoco"])
+    return context
+
+
 class CampaignExecutor:
     """A concurrent.futures.Executor and what the scheduler needs to know about it.
 
@@ -590,9 +598,7 @@ def open_executor(*, workers: int | None = None,
         raise ValueError(f"--workers must be >= 1, got {workers}")
     if dask is None:
         count = workers or os.cpu_count() or 1
-        context = multiprocessing.get_context(start_method())
-        if context.get_start_method() == "forkserver":
-            context.set_forkserver_preload(["harness.campaign", "harness.plants.mujoco"])
+        context = _preloaded_context()
 
         def pool() -> cf.Executor:
             return cf.ProcessPoolExecutor(max_workers=count, mp_context=context)
@@ -610,7 +616,14 @@ def open_executor(*, workers: int | None = None,
         raise ValueError("--dask needs the dask extra: pip install -e '.[dask]'") from None
     with contextlib.ExitStack() as stack:
         if dask == "local":
+            import dask as dask_config
+
             count = workers or os.cpu_count() or 1
+            # Dask's nannies start workers by spawn; from our preloaded fork server instead,
+            # they start with the harness imported (seconds saved per worker).
+            stack.enter_context(dask_config.config.set(
+                {"distributed.worker.multiprocessing-method": _preloaded_context()
+                 .get_start_method()}))
             cluster = stack.enter_context(distributed.LocalCluster(
                 n_workers=count, threads_per_worker=1, processes=True,
                 dashboard_address=None))
@@ -756,6 +769,11 @@ def _execute(configs: Sequence[Configuration], seeds: range, done: set[tuple[str
     try:
         while pending or in_flight:
             while pending and len(in_flight) < limit:
+                # A re-run after a death runs alone: a broken pool fails every chunk in flight,
+                # and only a chunk that was alone when its worker died is the one to blame.
+                alone = pending[0][2] or any(c[2] for c in in_flight.values())
+                if alone and in_flight:
+                    break
                 chunk = pending.popleft()
                 try:
                     in_flight[executor.submit(run_chunk, chunk[0], chunk[1])] = chunk

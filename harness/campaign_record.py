@@ -39,7 +39,7 @@ COLUMNS = 4  # views per row of the grid when there are more configurations
 
 
 def entity(label: str) -> str:
-    """An entity root for a configuration label ("mpc-wind task.a_max=3" -> /mpc-wind_task.a_max_3)."""
+    """The entity root of a configuration: "mpc-wind task.a_max=3" -> /mpc-wind_task.a_max_3."""
     return "/" + re.sub(r"[^A-Za-z0-9_.\-]+", "_", label)
 
 

@@ -154,6 +154,9 @@ def summarize(rows: pa.Table, configs: Sequence, *, seeds: range,
 
 
 def _summarize_config(table: pa.Table, config, radius: float) -> dict:
+    # In seed order, not arrival order: the bootstrap resamples by index and a mean's rounding
+    # depends on the order, and the summary must not depend on which worker finished first.
+    table = table.sort_by("seed")
     error = table.column("error").to_pylist()
     failed = np.array([e is not None for e in error], dtype=bool)
     final = _column(table, "final_position_error")

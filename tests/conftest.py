@@ -1,3 +1,5 @@
+import importlib.util
+
 import numpy as np
 import pytest
 from threadpoolctl import threadpool_limits
@@ -26,3 +28,14 @@ def single_threaded_blas():
     """As the CLI runs: BLAS threads only spin on these tiny matrices (see harness.cli)."""
     with threadpool_limits(limits=1, user_api="blas"):
         yield
+
+
+def pytest_collection_modifyitems(config, items):
+    """Tests marked `dask` need the optional extra; make test installs it, a bare install
+    skips them."""
+    if importlib.util.find_spec("distributed") is not None:
+        return
+    skip = pytest.mark.skip(reason="needs the dask extra: pip install -e '.[dask]'")
+    for item in items:
+        if "dask" in item.keywords:
+            item.add_marker(skip)

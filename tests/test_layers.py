@@ -1,5 +1,5 @@
 """The arrows point one way: harness -> controllers; only the plant touches MuJoCo, only the
-recorder touches Rerun."""
+recorders touch Rerun, only the campaign executor touches Dask."""
 
 import ast
 import subprocess
@@ -8,7 +8,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 ALLOWED = {"mujoco": {"harness/plants/mujoco.py", "harness/conformance.py"},
-           "rerun": {"harness/record.py"}, "harness": set()}
+           "rerun": {"harness/record.py", "harness/campaign_record.py"},
+           "dask": {"harness/campaign.py"}, "distributed": {"harness/campaign.py"},
+           "harness": set()}
 
 
 def imported_roots(path: Path) -> set[str]:
@@ -21,12 +23,12 @@ def imported_roots(path: Path) -> set[str]:
     return roots
 
 
-def test_only_the_named_modules_import_mujoco_and_rerun():
+def test_only_the_named_modules_import_mujoco_rerun_and_dask():
     sources = sorted((ROOT / "controllers").glob("*.py")) + sorted(ROOT.glob("harness/**/*.py"))
     for path in sources:
         name = path.relative_to(ROOT).as_posix()
         roots = imported_roots(path)
-        for library in ("mujoco", "rerun"):
+        for library in ("mujoco", "rerun", "dask", "distributed"):
             if library in roots:
                 assert name in ALLOWED[library], f"{name} imports {library}"
         if name.startswith("controllers/"):

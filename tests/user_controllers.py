@@ -79,3 +79,33 @@ class Shrinking(Brake):
 
 def make_shrinking():
     return Shrinking()
+
+
+class Unlucky(Brake):
+    """Raises at t = 2 s when the wind has pushed it above y = 2.5 m: on lqr-wind (analytic),
+    seeds 0, 4, 6 and 9 of 0-11 (measured), so a campaign has error rows among good ones."""
+
+    def act(self, t, x):
+        if abs(t - 2.0) < 1e-9 and x[1] > 2.5:
+            raise RuntimeError(f"unlucky gust at y = {x[1]:.2f} m")
+        return super().act(t, x)
+
+
+def make_unlucky():
+    return Unlucky()
+
+
+class Fatal(Brake):
+    """Kills its own process at t = 2 s above y = 2.8 m (lqr-wind, analytic: seeds 4 and 9 of
+    0-11), as a segfaulting user extension would: the campaign must survive its worker."""
+
+    def act(self, t, x):
+        if abs(t - 2.0) < 1e-9 and x[1] > 2.8:
+            import os
+
+            os._exit(70)
+        return super().act(t, x)
+
+
+def make_fatal():
+    return Fatal()

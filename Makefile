@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: run test lint bench bench-physics bench-mpc bench-record figures clean
+.PHONY: run test lint bench bench-physics bench-mpc bench-record bench-campaign figures clean
 
 # The stamp re-installs when pyproject.toml changes.
 $(VENV)/.installed: pyproject.toml
@@ -30,7 +30,12 @@ bench-mpc: $(VENV)/.installed
 bench-record: $(VENV)/.installed
 	$(PY) benchmarks/record.py
 
-bench: bench-physics bench-mpc bench-record
+# 1000 mpc-wind episodes on MuJoCo with 2 workers against the bare physics floor, and the
+# peak memory of a 10 000-episode campaign (a few minutes).
+bench-campaign: $(VENV)/.installed
+	$(PY) benchmarks/campaign.py
+
+bench: bench-physics bench-mpc bench-record bench-campaign
 
 # The README's pictures of the seed's Figs. 1-3, made by the harness itself.
 figures: $(VENV)/.installed

@@ -1,9 +1,9 @@
 """Summaries and paired comparisons of campaign rows; scipy.stats does the statistics.
 
-95 % intervals: scipy.stats.bootstrap (BCa, a fixed generator, so the same rows always give the
-same intervals) for medians and the p90, Wilson's interval from scipy.stats.binomtest for
-success rates, scipy.stats.wilcoxon for paired tests. Nothing here estimates anything scipy has
-an estimator for; this module only chooses, labels and prints.
+95 % intervals: scipy.stats.bootstrap (BCa up to 5 000 samples, a fixed generator, so the
+same rows always give the same intervals) for medians and the p90, Wilson's interval from
+scipy.stats.binomtest for success rates, scipy.stats.wilcoxon for paired tests. Nothing here
+estimates anything scipy has an estimator for; this module only chooses, labels and prints.
 """
 
 from __future__ import annotations
@@ -23,6 +23,8 @@ CONFIDENCE = 0.95
 # interval's width on these sample sizes, at a quarter of the default's cost on 1 000 rows.
 RESAMPLES = 4999
 BOOTSTRAP_SEED = 20261212
+BATCH = 250  # resamples (and jackknife samples) per vectorised call
+BCA_MAX = 5000
 WORST = 3  # seeds named per configuration in the summary
 
 
@@ -59,9 +61,13 @@ def bootstrap(values, statistic: Callable[..., np.ndarray]) -> Estimate:
         return Estimate(value, (value, value) if len(values) >= 3 else None)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", stats.DegenerateDataWarning)
+        # batch bounds memory: BCa's jackknife is an (n, n - 1) array, 800 MB at n = 10 000;
+        # past BCA_MAX its O(n^2) cost (seconds) buys nothing over the percentile interval,
+        # whose skew correction matters only on small samples.
+        method = "BCa" if len(values) <= BCA_MAX else "percentile"
         result = stats.bootstrap((values,), statistic, confidence_level=CONFIDENCE,
-                                 n_resamples=RESAMPLES, method="BCa", vectorized=True,
-                                 rng=np.random.default_rng(BOOTSTRAP_SEED))
+                                 n_resamples=RESAMPLES, method=method, vectorized=True,
+                                 batch=BATCH, rng=np.random.default_rng(BOOTSTRAP_SEED))
     low, high = result.confidence_interval
     if not (np.isfinite(low) and np.isfinite(high)):
         return Estimate(value, None)

@@ -226,13 +226,14 @@ def test_an_episode_that_raises_is_an_error_row_and_the_campaign_goes_on(tmp_pat
 def test_a_worker_that_dies_is_re_run_once_and_then_recorded(tmp_path):
     configs = configurations(["lqr-wind"], sim="analytic",
                              controller="user_controllers:make_fatal")
-    result = run_campaign(configs, range(3, 6), directory=tmp_path / "fatal", workers=1)
+    # Two workers, a seed a chunk: the pool that seed 4 breaks takes the others in flight
+    # with it, and they must not be blamed for it.
+    result = run_campaign(configs, range(3, 7), directory=tmp_path / "fatal", workers=2)
     errors = dict(zip(result.rows.column("seed").to_pylist(),
                       result.rows.column("error").to_pylist(), strict=True))
-    assert errors[3] is None and errors[5] is None
     assert errors[4].startswith("the worker process died twice")
-    # Seed 4's first run and its re-run, and seed 5 when it was queued on the dying pool.
-    assert result.worker_deaths >= 2
+    assert errors[3] is None and errors[5] is None and errors[6] is None
+    assert result.worker_deaths >= 2  # seed 4's run and re-run, and any chunk beside them
 
 
 def test_sweeps_make_the_cartesian_product_with_typed_columns():
@@ -260,6 +261,9 @@ def test_cli_campaign_writes_every_output_and_prints_the_table(tmp_path, monkeyp
     assert set(summary) >= {"configs", "paired", "seeds", "episodes", "elapsed_s",
                             "episodes_per_s"}
     assert summary["seeds"] == [0, 5] and summary["episodes"] == 12
+    # Each sweep point runs its own config: with a_max = 4 the MPC uses more than 2 (measured
+    # 4.0, on the bound), which a worker reusing the a_max = 2 set-up could not.
+    assert [c["max_control_norm"] > 3 for c in summary["configs"]] == [False, True]
     for name in ("campaign.rrd", "campaign-ecdf.png", "campaign-sweep.png"):
         assert (directory / name).stat().st_size > 0
     assert "mpc-wind task.a_max=4" in out and "median final error" in out

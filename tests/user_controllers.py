@@ -104,6 +104,10 @@ class Fatal(Brake):
             import os
 
             os._exit(70)
+        if abs(t - 2.0) < 1e-9:
+            import time
+
+            time.sleep(0.1)  # the other seeds are still running when seed 4 kills its worker
         return super().act(t, x)
 
 

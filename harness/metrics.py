@@ -10,6 +10,8 @@ from harness.runner import Episode
 # A control counts as over the bound beyond this relative margin: solvers return points on the
 # cone boundary to ~1e-9 relative, which is not a violation an actuator would notice.
 BOUND_RTOL = 1e-7
+# The solver paths controllers.MPC reports in SolveInfo.method.
+SOLVE_METHODS = ("warm", "cold", "cvxpy", "fallback")
 
 
 def realised_cost(episode: Episode, task: Task) -> float:
@@ -54,7 +56,10 @@ def summary(episode: Episode, task: Task) -> dict:
         "bound_violation_steps": int(np.count_nonzero(norms > task.a_max * (1 + BOUND_RTOL))),
         "realised_cost": None if diverged else realised_cost(episode, task),
         "solve_ms": _stats(solve_ms),
-        "solve_methods": {m: methods.count(m) for m in sorted(set(methods))},
+        # Fixed keys, so every run has the same columns in a campaign: the MPC's paths, and
+        # whatever else a user's controller names counted as "other".
+        "solve_methods": {**{m: methods.count(m) for m in SOLVE_METHODS},
+                          "other": sum(m not in SOLVE_METHODS for m in methods)},
         "act_ms": _stats(episode.act_times * 1e3),
         "solver_failures": int(episode.solver_failed.sum()),
         "model_residual": {"max": float(residual.max()) if len(residual) else 0.0,

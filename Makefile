@@ -12,8 +12,10 @@ $(VENV)/.installed: pyproject.toml
 	$(PY) -m pip install --quiet -e '.[test,dask]'
 	touch $@
 
+# What the controllers do (side by side), then whether the report's claims hold (verdicts).
 run: $(VENV)/.installed
 	$(PY) -m harness compare lqr-nominal lqr-wind mpc-wind
+	$(PY) -m harness validate --quiet
 
 lint: $(VENV)/.installed
 	$(PY) -m ruff check .

@@ -28,6 +28,7 @@ from harness.metrics import report
 from harness.plot import require_matplotlib, write_figure
 from harness.record import show_live, write_recording
 from harness.runner import ControllerError
+from harness.validate import command as validate_command
 
 PROG = "python -m harness"
 RECORDINGS_DIR = "recordings"
@@ -182,6 +183,27 @@ def _parser() -> argparse.ArgumentParser:
                           "error and, for a sweep, success rate against the swept value")
     campaign.add_argument("--json", metavar="PATH", help="also write the summary here")
     campaign.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+    check_suite = commands.add_parser(
+        "validate", help="run a suite of statistical checks on a controller and say PASS, FAIL "
+        "or INCONCLUSIVE for each (exit 1 if any FAILs)")
+    check_suite.add_argument("suite", nargs="?", metavar="SUITE.toml",
+                             help="the checks (default: the shipped suite of the report's "
+                             "claims and the physics scenarios)")
+    check_suite.add_argument("--controller", metavar="NAME|MODULE:FACTORY",
+                             help="the controller under test (default mpc)")
+    check_suite.add_argument("--seeds", type=int, metavar="N",
+                             help="every check's seeds instead of the suite's")
+    where = check_suite.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="W",
+                       help="worker processes (default: the number of cores)")
+    where.add_argument("--dask", metavar="ADDRESS|local", help="run on Dask, as campaign does")
+    check_suite.add_argument("--junit", metavar="PATH", help="also write a JUnit XML report "
+                             "(one testcase per check) for CI")
+    check_suite.add_argument("--json", metavar="PATH", help="also write the verdicts as JSON")
+    check_suite.add_argument("--out", metavar="DIR", help="keep the campaigns here (resumed "
+                             "when run again); default: a temporary directory")
+    check_suite.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
     check = commands.add_parser("check-model", help="is an MJCF plant the planning model? "
                                 "Linearise one control interval and compare with (A_d, B_d)")
@@ -361,6 +383,12 @@ def _cmd_campaign(args) -> int:
         quiet=args.quiet)
 
 
+def _cmd_validate(args) -> int:
+    return validate_command(suite=args.suite, controller=args.controller, seeds=args.seeds,
+                            workers=args.workers, dask=args.dask, junit=args.junit,
+                            json_path=args.json, out=args.out, quiet=args.quiet)
+
+
 def _cmd_check_model(args) -> int:
     scenario = scenarios.with_overrides(scenarios.get(args.scenario), args.overrides)
     if args.mjcf:
@@ -493,7 +521,8 @@ def _comparison_table(runs: list[Run], reports: list[dict]) -> str:
 
 
 COMMANDS = {"list": _cmd_list, "show": _cmd_show, "run": _cmd_run, "compare": _cmd_compare,
-            "campaign": _cmd_campaign, "check-model": _cmd_check_model}
+            "campaign": _cmd_campaign, "validate": _cmd_validate,
+            "check-model": _cmd_check_model}
 
 
 def main(argv: list[str] | None = None) -> int:

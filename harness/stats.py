@@ -165,6 +165,9 @@ def _summarize_config(table: pa.Table, config, radius: float) -> dict:
     table = table.sort_by("seed")
     error = table.column("error").to_pylist()
     failed = np.array([e is not None for e in error], dtype=bool)
+    # A diverged episode has no final state (null errors): counted, never averaged away and
+    # never a success.
+    diverged = np.isfinite(_column(table, "diverged_time")) & ~failed
     final = _column(table, "final_position_error")
     n = table.num_rows
     ok = final[~failed]
@@ -182,6 +185,7 @@ def _summarize_config(table: pa.Table, config, radius: float) -> dict:
         "config": config.label, "scenario": config.scenario.name,
         "overrides": list(config.overrides), "sweep": dict(config.sweep),
         "config_hash": config.config_hash, "n": int(n), "errors": int(failed.sum()),
+        "diverged": int(diverged.sum()),
         "final_position_error": {**middle.to_dict("median"), **p90.to_dict("p90"),
                                  "mean": float(ok.mean()) if len(ok) else None},
         "success_rate": {"radius": radius, **rate(successes, n).to_dict()},
@@ -219,6 +223,8 @@ def worst_seeds(table: pa.Table, config, *, count: int = WORST) -> list[dict]:
             why = f"bound violated on {int(violations[i])} physics steps"
         elif failures[i]:
             why = f"{int(failures[i])} solver failures"
+        elif not np.isfinite(final[i]):
+            why = "diverged"
         else:
             why = "largest final error"
         out.append({"seed": seeds[i],
@@ -253,7 +259,7 @@ def summary_table(summary: dict) -> str:
     """The summary as printed by `campaign`: one line per configuration, the paired
     comparisons, the worst seeds with their replay commands, the throughput."""
     radius = summary["radius"]
-    header = ["config", "n", "errors", "median final error [m] (95% CI)",
+    header = ["config", "n", "errors", "diverged", "median final error [m] (95% CI)",
               "p90 [m] (95% CI)", f"within {radius:g} m (95% CI)", "median cost",
               "max ||u||", "bound viol.", "solver fail.", "solve ms med/p99"]
     table = [header]
@@ -261,7 +267,7 @@ def summary_table(summary: dict) -> str:
         error = c["final_position_error"]
         solve = c["solve_ms"]
         table.append([
-            c["config"], str(c["n"]), str(c["errors"]),
+            c["config"], str(c["n"]), str(c["errors"]), str(c.get("diverged", 0)),
             _interval(error["median"], error["median_ci"]),
             _interval(error["p90"], error["p90_ci"]),
             _interval(c["success_rate"]["value"], c["success_rate"]["ci"], percent=True),

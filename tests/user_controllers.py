@@ -184,3 +184,36 @@ class Fatal(Brake):
 
 def make_fatal():
     return Fatal()
+
+
+class WeakPD:
+    """A deliberately weak controller for `validate`: a saturated PD regulator to the goal
+    with soft gains (no plan, no model), u = proj(-0.15 (p - g) - 0.5 v). It keeps the norm
+    bound and never fails a solve, but it is slow to arrive and gives way to the wind (median
+    final error 4.45 m on mpc-wind, analytic, 60 seeds, against the MPC's 0.98 m)."""
+
+    def reset(self, task):
+        self.a_max, self.goal = task.a_max, task.x_goal
+
+    def act(self, t, x):
+        u = -0.15 * (x[:2] - self.goal[:2]) - 0.5 * (x[2:] - self.goal[2:])
+        norm = np.linalg.norm(u)
+        return u if norm <= self.a_max else u * (self.a_max / norm)
+
+
+def make_weak_pd():
+    return WeakPD()
+
+
+class OnceOver(Brake):
+    """Brakes, but at t = 1 s pushes at 1.01 a_max for one control step: the bound must be
+    seen broken on exactly that step's physics steps."""
+
+    def act(self, t, x):
+        if abs(t - 1.0) < 1e-9:
+            return np.array([1.01 * self.a_max, 0.0])
+        return super().act(t, x)
+
+
+def make_once_over():
+    return OnceOver()

@@ -1,0 +1,243 @@
+"""Verdicts: the interval logic on synthetic rows, suites that are malformed, and real suites
+on controllers that must PASS, FAIL or be reported with the seeds that broke them."""
+
+import json
+import shlex
+from xml.etree import ElementTree
+
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from harness import scenarios, validate
+from harness.campaign import configurations, flatten_metrics
+from harness.cli import main
+from harness.experiment import run_scenario
+from harness.metrics import report
+from harness.validate import FAIL, INCONCLUSIVE, PASS, Check, judge, judge_interval
+
+
+@pytest.fixture(autouse=True)
+def in_a_scratch_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+
+
+@pytest.mark.parametrize("comparator, low, high, expected", [
+    ("<=", 0.5, 0.9, PASS), ("<=", 1.1, 1.5, FAIL), ("<=", 0.8, 1.2, INCONCLUSIVE),
+    ("<", 0.5, 1.0, INCONCLUSIVE), ("<", 0.5, 0.99, PASS), (">=", 1.1, 1.5, PASS),
+    (">=", 0.5, 0.9, FAIL), (">", 0.9, 1.1, INCONCLUSIVE), (">", 1.0, 1.2, INCONCLUSIVE),
+    (">=", 1.0, 1.2, PASS)])
+def test_an_interval_wholly_on_one_side_decides_and_a_straddling_one_does_not(
+        comparator, low, high, expected):
+    assert judge_interval((low + high) / 2, (low, high), comparator, 1.0) == expected
+
+
+def synthetic(values, *, metric="final_position_error", errors=None, diverged=None):
+    """Rows of one configuration, as a campaign returns them."""
+    (config,) = configurations(["mpc-wind"], sim="analytic")
+    n = len(values)
+    table = pa.table({"config_hash": [config.config_hash] * n, "seed": list(range(n)),
+                      "error": errors or [None] * n, metric: list(values),
+                      "diverged_time": diverged or [None] * n})
+    return table, config
+
+
+def check(statistic="median", comparator="<=", threshold=1.0, **extra):
+    return Check(name="c", scenario="mpc-wind", metric="final_position_error",
+                 statistic=statistic, comparator=comparator, threshold=threshold, seeds=200,
+                 **extra)
+
+
+@pytest.mark.parametrize("statistic, centre", [("median", 50), ("p90", 90), ("p99", 99),
+                                               ("mean", 50)])
+def test_each_statistic_is_judged_by_its_interval(statistic, centre):
+    """Values 0.01 .. 2.00: the statistic (independently: numpy on the same values) far from
+    a threshold is decided either way; at the threshold it is INCONCLUSIVE."""
+    values = np.arange(1, 201) / 100.0
+    table, config = synthetic(values)
+    exact = np.mean(values) if statistic == "mean" else np.percentile(values, centre)
+    for threshold, expected in ((exact + 0.5, PASS), (exact - 0.5, FAIL),
+                                (exact, INCONCLUSIVE)):
+        verdict = judge(check(statistic, "<=", threshold), table, config, range(200))
+        assert verdict.verdict == expected, (statistic, threshold, verdict.reason)
+        assert verdict.value == pytest.approx(exact, rel=1e-12)
+        assert verdict.ci[0] <= verdict.value <= verdict.ci[1]
+    flipped = judge(check(statistic, ">=", exact - 0.5), table, config, range(200))
+    assert flipped.verdict == PASS
+
+
+def test_a_rate_uses_wilsons_interval():
+    """120 of 200 within 1.0 m: 0.6, Wilson 95 % [0.531, 0.665] (scipy, independently of our
+    wrapper: binomtest(120, 200).proportion_ci(method='wilson'))."""
+    from scipy import stats
+
+    values = np.where(np.arange(200) < 120, 0.5, 2.0)
+    table, config = synthetic(values)
+    rate = check("rate", ">=", 0.5, radius=1.0)
+    verdict = judge(rate, table, config, range(200))
+    interval = stats.binomtest(120, 200).proportion_ci(method="wilson")
+    assert verdict.value == 0.6 and verdict.ci == pytest.approx((interval.low, interval.high))
+    assert verdict.verdict == PASS
+    assert judge(check("rate", ">=", 0.7, radius=1.0), table, config,
+                 range(200)).verdict == FAIL
+
+
+def test_a_paired_check_judges_the_per_seed_difference():
+    a, config = synthetic(np.linspace(0.5, 1.5, 200))
+    (other,) = configurations(["mpc-wind"], sim="analytic", controller="open-loop")
+    b = pa.table({"config_hash": [other.config_hash] * 200, "seed": list(range(200)),
+                  "error": [None] * 200, "final_position_error": list(np.linspace(5, 9, 200)),
+                  "diverged_time": [None] * 200})
+    table = pa.concat_tables([a, b])
+    paired = check("paired", "<=", -3.0, against="open-loop")
+    verdict = judge(paired, table, config, range(200), other)
+    # Differences 4.5 .. 7.5 below: median -6 exactly (symmetric), far beyond -3.
+    assert verdict.value == pytest.approx(-6.0) and verdict.verdict == PASS
+    assert judge(check("paired", "<=", -6.0, against="open-loop"), table, config, range(200),
+                 other).verdict == INCONCLUSIVE
+
+
+def test_a_hard_check_fails_on_one_episode_and_names_it():
+    values = np.zeros(50)
+    values[17] = 3.0
+    table, config = synthetic(values)
+    verdict = judge(check("max", "<=", 0.0), table, config, range(50))
+    assert verdict.verdict == FAIL and verdict.worst[0]["seed"] == 17
+    assert "1 of 50 episodes" in verdict.reason
+    assert verdict.worst[0]["command"].startswith("python -m harness run mpc-wind --seed 17")
+    assert judge(check("max", "<=", 3.0), table, config, range(50)).verdict == PASS
+
+
+def test_an_error_or_a_diverged_episode_fails_every_check():
+    values = np.full(30, 0.1)
+    errors = [None] * 30
+    errors[4] = "ControllerError: boom"
+    table, config = synthetic(values, errors=errors)
+    verdict = judge(check("median", "<=", 5.0), table, config, range(30))
+    assert verdict.verdict == FAIL and "seed 4, error: ControllerError: boom" in verdict.reason
+    diverged = [None] * 30
+    diverged[9] = 0.25
+    values[9] = np.nan
+    table, config = synthetic(values, diverged=diverged)
+    verdict = judge(check("median", "<=", 5.0), table, config, range(30))
+    assert verdict.verdict == FAIL and "diverged at t=0.250 s" in verdict.reason
+
+
+def test_the_seeds_hint_follows_the_square_root_law():
+    """Half-width 0.25 at n = 100 against a gap of 0.125: 4 times the seeds, plus 10 % (440,
+    or 441 where 400 x 1.1 rounds up)."""
+    assert validate.seeds_to_decide(100, 1.125, (0.875, 1.375), 1.0) in (440, 441)
+    assert validate.seeds_to_decide(100, 1.0, (0.9, 1.1), 1.0) is None
+
+
+def test_the_metrics_a_suite_may_name_are_the_columns_of_a_real_row():
+    run = run_scenario(scenarios.with_overrides(scenarios.get("mpc-wind"),
+                                                ["sim.plant=analytic", "steps=3"]))
+    columns = flatten_metrics(report(run))
+    assert set(validate.METRICS) <= set(columns)
+
+
+SUITE = '''
+[defaults]
+sim = "analytic"
+
+[[check]]
+name = "the open-loop plan does not hold on"
+scenario = "mpc-wind"
+controller = "open-loop"
+metric = "final_position_error"
+statistic = "median"
+comparator = "<="
+threshold = 2.0
+seeds = 12
+
+[[check]]
+name = "the bound holds"
+scenario = "lqr-wind"
+controller = "user_controllers:make_once_over"
+metric = "bound_violation_steps"
+statistic = "max"
+comparator = "<="
+threshold = 0
+seeds = 3
+
+[[check]]
+name = "no episode raises"
+scenario = "lqr-wind"
+controller = "user_controllers:make_unlucky"
+metric = "final_position_error"
+statistic = "median"
+comparator = "<="
+threshold = 100.0
+seeds = 12
+
+[[check]]
+name = "the MPC holds on"
+scenario = "mpc-wind"
+metric = "final_position_error"
+statistic = "median"
+comparator = "<="
+threshold = 2.0
+seeds = 12
+'''
+
+
+def test_a_suite_gives_each_controller_its_verdict_in_the_table_json_and_junit(
+        tmp_path, capsys):
+    path = tmp_path / "suite.toml"
+    path.write_text(SUITE)
+    code = main(["validate", str(path), "--quiet", "--workers", "2", "--json", "v.json",
+                 "--junit", "v.xml"])
+    out = capsys.readouterr().out
+    assert code == 1  # something FAILed
+    data = json.loads((tmp_path / "v.json").read_text())
+    verdicts = {c["name"]: c for c in data["checks"]}
+    assert verdicts["the open-loop plan does not hold on"]["verdict"] == FAIL
+    assert verdicts["the MPC holds on"]["verdict"] == PASS
+    bound = verdicts["the bound holds"]
+    # Exactly one control step (100 physics steps at 1 kHz) over the bound, on every seed.
+    assert bound["verdict"] == FAIL and bound["value"] == 100
+    raised = verdicts["no episode raises"]
+    assert raised["verdict"] == FAIL and "unlucky gust" in raised["reason"]
+    assert raised["worst"][0]["seed"] == 0  # seeds 0, 4, 6 and 9 raise (tests/user_controllers)
+    # The replay command runs the very episode that broke it.
+    words = shlex.split(bound["worst"][0]["command"])
+    assert main(words[3:] + ["--no-record", "--json", "replay.json"]) == 0
+    replay = json.loads((tmp_path / "replay.json").read_text())
+    assert replay["bound_violation_steps"] == 100
+    capsys.readouterr()
+    # JUnit: one testcase per check, failures and skips counted as the verdicts are.
+    root = ElementTree.parse(tmp_path / "v.xml").getroot()
+    assert root.tag == "testsuite" and int(root.get("tests")) == 4
+    assert int(root.get("failures")) == 3 and int(root.get("skipped")) == 0
+    cases = root.findall("testcase")
+    assert [c.get("name") for c in cases] == list(verdicts)
+    assert sum(c.find("failure") is not None for c in cases) == 3
+    assert "FAIL: no episode raises" in out and "3 failed" in out
+
+
+@pytest.mark.parametrize("edit, message", [
+    (('metric = "bound_violation_steps"', 'metric = "speed"'), "field 'metric': unknown metric"),
+    (('scenario = "lqr-wind"', 'scenario = "nope"'), "field 'scenario': unknown scenario"),
+    (('comparator = "<="', 'comparator = "=="'), "field 'comparator': '==' is not one of"),
+    (("threshold = 0\n", ""), "field 'threshold' is missing"),
+    (('seeds = 3', 'seeds = 0'), "field 'seeds': expected an integer >= 1"),
+    (('statistic = "max"', 'statistic = "mode"'), "field 'statistic'"),
+    (("[[check]]", "[[chek]]"), "unknown table"),
+])
+def test_a_malformed_suite_is_one_line_naming_the_check_and_field_and_exit_2(
+        tmp_path, capsys, edit, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(SUITE.replace(*edit, 1))
+    assert main(["validate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err
+
+
+@pytest.mark.slow
+def test_the_shipped_mpc_passes_the_default_suite(capsys):
+    """Every check of the shipped suite on 20 seeds (the suite's own use 30-100): the shipped
+    thresholds sit ~3 interval half-widths from the MPC's measured statistics even at 20."""
+    assert main(["validate", "--seeds", "20", "--quiet", "--json", "v.json"]) == 0
+    data = json.loads(open("v.json").read())
+    assert {c["verdict"] for c in data["checks"]} == {PASS}

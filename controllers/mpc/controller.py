@@ -109,8 +109,7 @@ class MPC:
             status, method = SolveStatus.FAILED, "fallback"
             self._warm = None  # the fallback plan is no optimum to start from
         self._previous = controls
-        self.prediction = Prediction(states=self.problem.predict(x, controls.reshape(-1)),
-                                     controls=controls)
+        self.prediction = _Planned(self.problem, x, controls)
         self.last_solve = SolveInfo(status=status, solve_time=elapsed, detail=solution.detail,
                                     method=method)
         return controls[0]
@@ -134,3 +133,26 @@ class MPC:
         shifted = np.vstack([self._previous[1:], np.zeros((1, 2))])
         norms = np.linalg.norm(shifted, axis=1, keepdims=True)
         return shifted * np.minimum(1.0, self.task.a_max / np.maximum(norms, 1e-300))
+
+
+class _Planned(Prediction):
+    """The step's Prediction, its states computed from the plan when first read: the harness
+    keeps one per call, and at physics rate building each one's (N + 1, 4) states would cost
+    more than the solve. A plain Prediction once pickled, and equal to one in every read.
+    """
+
+    def __init__(self, problem, x0: np.ndarray, controls: np.ndarray):
+        object.__setattr__(self, "controls", controls)
+        object.__setattr__(self, "_source", (problem, x0.copy()))
+
+    @property
+    def states(self) -> np.ndarray:
+        states = self.__dict__.get("_states")
+        if states is None:
+            problem, x0 = self._source
+            states = problem.predict(x0, self.controls.reshape(-1))
+            object.__setattr__(self, "_states", states)
+        return states
+
+    def __reduce__(self):
+        return Prediction, (self.states, self.controls)

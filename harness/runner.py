@@ -21,6 +21,8 @@ from harness.plants import Divergence, Plant
 from harness.plants.analytic import ZOHPropagator
 from harness.wind import Weather
 
+_FLOAT = np.dtype(float)
+
 
 class ControllerError(RuntimeError):
     """A controller raised, or returned something that is not a finite control of shape (2,),
@@ -175,32 +177,52 @@ def run_episode(controller: Controller, plant: Plant, task: Task, weather: Weath
     pending: collections.deque[tuple[int, np.ndarray]] = collections.deque()
     at_actuator = np.zeros(2)  # nothing arrives before the first control: zero thrust
     last_arrival = 0
-    noise = np.zeros((n_calls, 4)) if sensor_noise is None else sensor_noise
 
     _call(controller, "reset", 0.0, task)
     plant.reset(task.x_start)
     physics_states[0] = x = plant.state()
+    # The loop runs once per physics step at replan_every=1: what does not change is looked up
+    # once, and the common case (no noise, delay or latency) builds nothing per call.
+    act = getattr(controller, "act", None)
+    if act is None:  # fails at the first call, as ControllerError, like any other act()
+        def act(*args):
+            return controller.act(*args)
+    advance, state = plant.advance, plant.state
+    clock = time.perf_counter
+    gust, air = weather.gust, weather.air
+    kick_rows = list(kicks)
     done = 0  # calls completed
     for i in range(n_calls):
-        k, j = divmod(i, holds)
+        k = i // holds
         step = i * replan_every  # physics step at which this call is made
         t = step * h
-        measured = x + noise[i]
-        started = time.perf_counter()
-        u = _call(controller, "act", t, t, measured.copy())
-        act_times[i] = elapsed = time.perf_counter() - started
-        u = _checked_control(u, t)
+        # x + 0.0 is x + noise[i] for zero noise, to the bit (-0.0 becomes 0.0 either way).
+        measured = x + 0.0 if sensor_noise is None else x + sensor_noise[i]
+        started = clock()
+        try:
+            u = act(t, measured.copy())
+        except Exception as error:  # a user's controller may raise anything: report, don't crash
+            raise _raised(controller, "act", t, error) from error
+        act_times[i] = elapsed = clock() - started
+        if (type(u) is np.ndarray and u.dtype is _FLOAT and u.shape == (2,)
+                and math.isfinite(u[0]) and math.isfinite(u[1])):
+            u = u.copy()  # what _checked_control returns for a valid control
+        else:
+            u = _checked_control(u, t)
         solve = getattr(controller, "last_solve", None)
         prediction = getattr(controller, "prediction", None)
-        _check_optional(solve, prediction, t)
+        if not ((solve is None or isinstance(solve, SolveInfo))
+                and (prediction is None or isinstance(prediction, Prediction))):
+            _check_optional(solve, prediction, t)
         if solve is not None:
             solve_times[i] = solve.solve_time
             methods[i] = getattr(solve, "method", "")
             failed[i] = solve.status is not SolveStatus.SOLVED
         predictions.append(prediction)
         states[i], measurements[i], controls[i] = x, measured, u
-        segments = [(step, step + replan_every, u)]
-        if not immediate:
+        if immediate:
+            segments = ((step, step + replan_every, u),)
+        else:
             wait = timing.delay_steps
             if timing.measured_latency:
                 wait += math.ceil(timing.cpu_factor * elapsed / h)
@@ -218,10 +240,9 @@ def run_episode(controller: Controller, plant: Plant, task: Task, weather: Weath
                 begin = stop
         try:
             for begin, stop, applied in segments:
-                held = plant.advance(
-                    applied, kicks[k], stop - begin,
-                    gust=None if weather.gust is None else weather.gust[begin:stop],
-                    air=None if weather.air is None else weather.air[begin:stop])
+                held = advance(applied, kick_rows[k], stop - begin,
+                               gust=None if gust is None else gust[begin:stop],
+                               air=None if air is None else air[begin:stop])
                 physics_states[1 + begin:1 + stop] = held
                 physics_controls[begin:stop] = applied
         except Divergence as error:
@@ -234,7 +255,7 @@ def run_episode(controller: Controller, plant: Plant, task: Task, weather: Weath
             n_physics = last
             x = physics_states[last]
             break
-        x = plant.state()
+        x = state()
         done = i + 1
     states[done] = x
 
@@ -286,9 +307,13 @@ def _call(controller, method: str, t: float, *args):
     try:
         return getattr(controller, method)(*args)
     except Exception as error:  # a user's controller may raise anything: report, don't crash
-        detail = " ".join(str(error).split()) or "(no message)"
-        raise ControllerError(f"{type(controller).__name__}.{method}() raised "
-                              f"{type(error).__name__} at t={t:.3f} s: {detail}") from error
+        raise _raised(controller, method, t, error) from error
+
+
+def _raised(controller, method: str, t: float, error: Exception) -> ControllerError:
+    detail = " ".join(str(error).split()) or "(no message)"
+    return ControllerError(f"{type(controller).__name__}.{method}() raised "
+                           f"{type(error).__name__} at t={t:.3f} s: {detail}")
 
 
 def _check_optional(solve, prediction, t: float) -> None:

@@ -173,6 +173,16 @@ class MujocoPlant:
         self._robot_columns = np.concatenate([self._qpos_columns, self._qvel_columns])
         self._full_state = np.zeros((1, n_state))  # (nbatch, nstate), as rollout takes it
         self._warnings = self.data.warning.number  # a view: counts per mjtWarning
+        self._instability = self._warnings[_INSTABILITY]
+        # Views into MuJoCo's own buffers (they live as long as self.data) for the one-step
+        # path: the robot's qpos, qvel and ctrl entries where they are contiguous (they are in
+        # the harness's model; otherwise that path is not taken), the body's force (x, y).
+        self._qpos_view = _view(self.data.qpos, self.robot.qpos)
+        self._qvel_view = _view(self.data.qvel, self.robot.qvel)
+        self._ctrl_view = _view(self.data.ctrl, self.robot.actuators)
+        self._force_view = self.data.xfrc_applied[self.robot.body, :2]
+        self._lean = all(view is not None for view in (self._qpos_view, self._qvel_view,
+                                                       self._ctrl_view))
         self._phase = 0
         # One single-threaded Rollout for the plant's life: rollout.rollout() would build a new
         # one per call. Checks are skipped because the buffers above have the checked shapes.
@@ -194,14 +204,29 @@ class MujocoPlant:
         if self._phase + n_steps > self.steps_per_interval:
             raise ValueError(f"a hold of {n_steps} steps from step {self._phase} crosses the "
                              f"control interval of {self.steps_per_interval} steps")
+        if n_steps == 1 and air is None and gust is None and self._lean:
+            # Re-planning every step: the leanest path, the same arithmetic as below written
+            # straight into MuJoCo's buffers (views kept from __init__), nothing allocated but
+            # the returned state.
+            np.multiply(u, self.mass, out=self._ctrl_view)
+            np.multiply(kick[2:4], self.mass / self.dt, out=self._force_view)
+            self._instability.fill(0)  # per hold: MuJoCo's reset sets its count back to 1
+            mujoco.mj_step(self.model, self.data)
+            if np.count_nonzero(self._instability):
+                raise Divergence(np.empty((0, 4)), f"MuJoCo: {_last_warning}")
+            self._phase = (self._phase + 1) % self.steps_per_interval
+            held = np.empty((1, 4))
+            held[0, :2] = self._qpos_view
+            held[0, 2:] = self._qvel_view
+            return held
         kick_force = (self.mass / self.dt) * kick[2:4]
         force = kick_force if gust is None else kick_force + self.mass * gust
         ctrl = self.mass * u
         self._warnings[_INSTABILITY] = 0  # per hold: MuJoCo's reset sets its count back to 1
-        if n_steps == 1 and air is None:  # re-planning every step: the leanest path
+        if n_steps == 1 and air is None:  # one step of a gust
             data = self.data
             data.ctrl[self._ctrl_columns] = ctrl
-            data.xfrc_applied[self.robot.body, :2] = force if gust is None else force[0]
+            data.xfrc_applied[self.robot.body, :2] = force[0]
             mujoco.mj_step(self.model, data)
             states = self._states[0, :1]
             mujoco.mj_getState(self.model, data, states[0], _STATE_SPEC)
@@ -265,6 +290,18 @@ class MujocoPlant:
 
     def state(self) -> np.ndarray:
         x = np.empty(4)
-        x[:2] = self.data.qpos[self.robot.qpos]
-        x[2:] = self.data.qvel[self.robot.qvel]
+        if self._lean:
+            x[:2] = self._qpos_view
+            x[2:] = self._qvel_view
+        else:
+            x[:2] = self.data.qpos[self.robot.qpos]
+            x[2:] = self.data.qvel[self.robot.qvel]
         return x
+
+
+def _view(array: np.ndarray, indices: np.ndarray) -> np.ndarray | None:
+    """array[indices] as a view (a slice) when the indices are consecutive, else None."""
+    start = int(indices[0])
+    if np.array_equal(indices, np.arange(start, start + len(indices))):
+        return array[start:start + len(indices)]
+    return None

@@ -173,12 +173,14 @@ def test_an_uncertifiable_warm_start_falls_back_to_clarabel_and_says_so(task):
                                atol=SAME_OPTIMUM)
 
 
-@pytest.mark.parametrize("replan_every", [None, 10])
+@pytest.mark.parametrize("replan_every", [None, 10, 1])
 def test_episodes_with_warm_start_on_and_off_give_the_same_trajectory(task, replan_every):
     """Guards the closed loop: the warm start is only a starting point, so the trajectory is
-    the cold one to the solutions' rounding. Over 51 steps of a stable closed loop, 1e-12
-    differences in u stay at that order; 1e-9 leaves three orders of margin, and planning from
-    the shifted plan instead of from the measured state would show at O(1e-2)."""
+    the cold one to the solutions' rounding. Over 51 steps of a stable closed loop (or 5 100
+    at replan_every=1, where the warm start is the unshifted previous plan and the compiled
+    step solves nearly every call), 1e-12 differences in u stay at that order; 1e-9 leaves
+    three orders of margin, and planning from the shifted plan instead of from the measured
+    state would show at O(1e-2)."""
     plant = AnalyticPlant(dt=task.dt, timestep=0.001)
     w = GaussianWind(task.wind_covariance, 7).draws(task.K + 1)
     on, off = Recorder(), Recorder(MPCConfig(warm_start=False))

@@ -7,7 +7,9 @@ sufficient for optimality: the same optimum, to rounding, from any starting poin
 The whole solve (every Newton step, active-set change and the certificate) is one compiled
 call (numba): at this size (a KKT system of 2N + m <= 30 unknowns) the numpy version spent
 ~6 us of call overhead per Newton step around ~4.5 us of LAPACK, 4-5 steps when bounds are
-active, plus ~20 us per solve; compiled, the same algorithm takes a few microseconds in all.
+active, plus ~20 us per solve; compiled, the same algorithm takes ~2 us per Newton step and
+~2 us to call (measured along mpc-wind: ~6 us a solve at physics rate, 1.5 steps; ~11 us at
+the control rate, 3.5 steps).
 """
 
 from __future__ import annotations
@@ -62,6 +64,35 @@ def polish(problem: CondensedProblem, q: np.ndarray, U: np.ndarray,
     return None
 
 
+def polish_from(problem: CondensedProblem, x0: np.ndarray, goal: np.ndarray, U: np.ndarray,
+                multipliers: np.ndarray) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
+    """polish() at the step from state x0 (4,) towards goal (4,), its linear term computed in
+    the same compiled call: (q (2N,), polish()'s result). For the warm path, whose inputs are
+    the solver's own contiguous float64 arrays."""
+    n = U.size
+    q = np.empty(n)
+    U_out = np.empty(n)
+    multipliers_out = np.empty(multipliers.size)
+    if _solve_from(problem.H, problem.H_inverse, problem.F_x, problem.F_g, x0, goal,
+                   float(problem.a_max), U, multipliers, q, U_out, multipliers_out, KKT_RTOL,
+                   NEWTON_STEPS):
+        return q, (U_out, multipliers_out)
+    return q, None
+
+
+@njit(cache=True)
+def _solve_from(H, H_inverse, F_x, F_g, x0, goal, a, U0, multipliers0, q, U, multipliers,
+                rtol, max_steps):
+    for k in range(q.size):  # q = F_x x0 + F_g goal
+        total = 0.0
+        for j in range(x0.size):
+            total += F_x[k, j] * x0[j]
+        for j in range(goal.size):
+            total += F_g[k, j] * goal[j]
+        q[k] = total
+    return _solve(H, H_inverse, q, a, U0, multipliers0, U, multipliers, rtol, max_steps)
+
+
 @njit(cache=True)
 def _solve(H, H_inverse, q, a, U0, multipliers0, U, multipliers, rtol, max_steps):  # noqa: PLR0912
     """polish() in one compiled call: writes U (2N,) and multipliers (N,); True if certified.
@@ -69,7 +100,8 @@ def _solve(H, H_inverse, q, a, U0, multipliers0, U, multipliers, rtol, max_steps
     The iterate is z = [U; lam_active], lam the multiplier of (||u||^2 - a^2) / 2 (the conic
     one divided by ||u|| = a). The Newton matrix of an active set of m bounds is the KKT matrix
     [[H + diag(lambda on active entries), E'], [E, 0]], E's row j holding u_i' at bound i's
-    entries; it is solved by LU with partial pivoting, as LAPACK's dgesv would.
+    entries; it is solved by its Schur complement (_schur_solve) or, where that does not
+    apply, by LU with partial pivoting, as LAPACK's dgesv would.
     """
     n = H.shape[0]
     N = n // 2
@@ -91,6 +123,10 @@ def _solve(H, H_inverse, q, a, U0, multipliers0, U, multipliers, rtol, max_steps
     size_max = n + N
     K = np.empty((size_max, size_max))
     r = np.empty(size_max)
+    L = np.empty((n, n))
+    W = np.empty((N, n))
+    S = np.empty((N, N))
+    y = np.empty(n)
     # The active set is corrected as Newton goes, not only once it has converged on a wrong
     # set: a bound joining at the end of a saturated segment (the usual change from one MPC
     # step to the next) then costs one or two steps instead of a second convergence.
@@ -154,8 +190,17 @@ def _solve(H, H_inverse, q, a, U0, multipliers0, U, multipliers, rtol, max_steps
                 return True
         if iteration == max_steps:
             return False
-        # One Newton step: the KKT matrix at the iterate, solved against the residual.
+        # One Newton step: the KKT matrix at the iterate, solved against the residual; by its
+        # Schur complement while H + diag(lambda) is positive definite (always, but for a bound
+        # about to leave with lambda < 0), else by LU.
         size = n + m
+        if _schur_solve(H, lam, U, index, m, r, L, W, S, y):
+            for k in range(n):
+                U[k] -= r[k]
+            for j in range(m):
+                lam[index[j]] -= r[n + j]
+            stepped = True
+            continue
         for k in range(size):
             for j in range(size):
                 K[k, j] = 0.0
@@ -176,6 +221,87 @@ def _solve(H, H_inverse, q, a, U0, multipliers0, U, multipliers, rtol, max_steps
             lam[index[j]] -= r[n + j]
         stepped = True
     return False
+
+
+@njit(cache=True)
+def _schur_solve(H, lam, U, index, m, r, L, W, S, y):
+    """Solve the Newton system [[M, E'], [E, 0]] d = r (M = H + diag(lambda), E's row j u_i'
+    at bound i = index[j]'s entries) in place, d in r[:n + m], by the Schur complement:
+    M = L L' (Cholesky), W = L^-1 E', y = L^-1 r_1; then (W W') d_lambda = W y - r_2 and
+    d_U = L'^-1 (y - W' d_lambda). ~3x fewer operations than LU of the whole matrix, E' being
+    two entries per column. False (r untouched) when M or W W' is not positive definite."""
+    n = H.shape[0]
+    for j in range(n):
+        total = H[j, j] + lam[j // 2]
+        for k in range(j):
+            total -= L[j, k] * L[j, k]
+        if total <= 0.0:
+            return False
+        diagonal = np.sqrt(total)
+        L[j, j] = diagonal
+        for i in range(j + 1, n):
+            total = H[i, j]
+            for k in range(j):
+                total -= L[i, k] * L[j, k]
+            L[i, j] = total / diagonal
+    for j in range(m):  # W[j] = L^-1 (u_i at entries 2i, 2i + 1), zero before entry 2i
+        first = 2 * index[j]
+        for k in range(first):
+            W[j, k] = 0.0
+        for k in range(first, n):
+            total = U[k] if k < first + 2 else 0.0
+            for p in range(first, k):
+                total -= L[k, p] * W[j, p]
+            W[j, k] = total / L[k, k]
+    for k in range(n):
+        total = r[k]
+        for p in range(k):
+            total -= L[k, p] * y[p]
+        y[k] = total / L[k, k]
+    for j in range(m):  # S = W W' (lower part), right-hand side W y - r_2 into r[n:]
+        for i in range(j + 1):
+            total = 0.0
+            for k in range(n):
+                total += W[j, k] * W[i, k]
+            S[j, i] = total
+        total = -r[n + j]
+        for k in range(n):
+            total += W[j, k] * y[k]
+        r[n + j] = total
+    for j in range(m):  # Cholesky of S in place (lower)
+        total = S[j, j]
+        for k in range(j):
+            total -= S[j, k] * S[j, k]
+        if total <= 0.0:
+            return False
+        diagonal = np.sqrt(total)
+        S[j, j] = diagonal
+        for i in range(j + 1, m):
+            total = S[i, j]
+            for k in range(j):
+                total -= S[i, k] * S[j, k]
+            S[i, j] = total / diagonal
+    for j in range(m):  # d_lambda: forward then back substitution with S's factor
+        total = r[n + j]
+        for k in range(j):
+            total -= S[j, k] * r[n + k]
+        r[n + j] = total / S[j, j]
+    for j in range(m - 1, -1, -1):
+        total = r[n + j]
+        for k in range(j + 1, m):
+            total -= S[k, j] * r[n + k]
+        r[n + j] = total / S[j, j]
+    for k in range(n):  # y - W' d_lambda
+        total = y[k]
+        for j in range(m):
+            total -= W[j, k] * r[n + j]
+        y[k] = total
+    for k in range(n - 1, -1, -1):  # d_U = L'^-1 (y - W' d_lambda)
+        total = y[k]
+        for p in range(k + 1, n):
+            total -= L[p, k] * r[p]
+        r[k] = total / L[k, k]
+    return True
 
 
 @njit(cache=True)

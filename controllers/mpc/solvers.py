@@ -12,7 +12,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from controllers.mpc.active_set import polish
+from controllers.mpc.active_set import polish, polish_from
 from controllers.mpc.condensed import CondensedProblem, condense, terminal_weight
 from controllers.task import Task
 from controllers.trajectory import weight_root
@@ -110,9 +110,12 @@ class ClarabelSolver:
 
     def solve(self, x0: np.ndarray, goal: np.ndarray, *,
               warm: WarmStart | None = None) -> Solution:
-        q = self.problem.linear_term(x0, goal)
-        if warm is not None:
-            certified = polish(self.problem, q, warm.controls.reshape(-1), warm.multipliers)
+        if warm is None:
+            q = self.problem.linear_term(x0, goal)
+        else:
+            q, certified = polish_from(self.problem, _vector(x0), _vector(goal),
+                                       _vector(warm.controls).reshape(-1),
+                                       _vector(warm.multipliers))
             if certified is not None:
                 U, multipliers = certified
                 return Solution(True, U.reshape(-1, 2), multipliers, "certified from warm start",
@@ -177,6 +180,14 @@ def _refined(problem, q, U, multipliers, status, method) -> Solution:
         return Solution(True, U.reshape(N, 2), multipliers, status, method)
     U, multipliers = polished
     return Solution(True, U.reshape(N, 2), multipliers, f"{status}+polished", method)
+
+
+def _vector(x) -> np.ndarray:
+    """x as a contiguous float64 array, without a copy when it is one already (the compiled
+    warm path takes one array type)."""
+    if type(x) is np.ndarray and x.dtype == np.float64 and x.flags.c_contiguous:
+        return x
+    return np.ascontiguousarray(x, dtype=np.float64)
 
 
 def make_solver(task: Task, config: MPCConfig) -> Solver:

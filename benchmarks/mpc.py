@@ -13,17 +13,25 @@
 The states are those MPC episodes on MuJoCo visit, in four sets of --seeds episodes each:
 mpc-wind with seeds 0.., mpc-wind with seeds 100.., a far start (more saturated steps) and
 a_max = 0.5 (most steps saturated). BLAS is held to one thread, as the CLI runs.
+
+Then whole mpc-wind episodes on MuJoCo RK4 at 1 kHz, interleaved rounds: the MPC at
+replan_every=1 (5 100 solves) and at the control rate, the zero controller at replan_every=1
+(the harness's own per-call cost), and the bare physics of the same episode (mj_step(m, d,
+5100) from reset), with the ratios to the bare physics taken in the same run. The load
+average is printed: the machine is shared, and the figures move with it.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
 import sys
 import time
 from pathlib import Path
 
 import cvxpy as cp
+import mujoco
 import numpy as np
 from threadpoolctl import threadpool_limits
 
@@ -137,18 +145,66 @@ def per_step_set(name: str, task: Task, episodes: list[np.ndarray], config: MPCC
           f"{certified} of {len(states) - len(starts)} warm starts certified")
     print(f"  {'':<12} {'median':>10} {'p95':>10}")
     for path, t in times.items():
-        print(f"  {path:<12} {np.median(t) * 1e6:8.0f} us {np.percentile(t, 95) * 1e6:8.0f} us")
+        print(f"  {path:<12} {np.median(t) * 1e6:8.1f} us {np.percentile(t, 95) * 1e6:8.1f} us")
     print(f"  a/d = {a / d:.0f}   b/d = {b / d:.0f}   a/c = {a / c:.0f}   b/c = {b / c:.1f}   "
           f"c/d = {c / d:.1f}   (ratios of medians, the four taking turns)")
     # The ratios want the paths side by side; the fast paths' own figures want them as the
     # harness runs them, back to back, without CVXPY flushing the caches between their solves.
     starts3 = {i + k * len(states) for k in range(3) for i in starts}
+    alone = {}
     for path, solve in (("(c) cold", lambda x: fast.solve(x, goal)),
                         ("(d) warm", WarmAlong(ClarabelSolver(problem), goal, starts3))):
-        t = per_step({path: solve}, np.vstack([states] * 3))[path]
-        print(f"  {path} alone, 3 passes: median {np.median(t) * 1e6:.0f} us, "
-              f"p95 {np.percentile(t, 95) * 1e6:.0f} us")
+        t = alone[path] = per_step({path: solve}, np.vstack([states] * 3))[path]
+        print(f"  {path} alone, 3 passes: median {np.median(t) * 1e6:.1f} us, "
+              f"p95 {np.percentile(t, 95) * 1e6:.1f} us")
+    d_alone = np.median(alone["(d) warm"])
+    print(f"  against (d) alone: a/d = {a / d_alone:.0f}   b/d = {b / d_alone:.0f}")
     print()
+
+
+class Zeros:
+    """A controller that returns zeros: the harness's own per-call cost."""
+
+    def reset(self, task: Task) -> None:
+        pass
+
+    def act(self, t: float, x: np.ndarray) -> np.ndarray:
+        return np.zeros(2)
+
+
+def episodes(task: Task, config: MPCConfig, wind: np.ndarray, rounds: int) -> None:
+    """mpc-wind at replan_every=1 (5 100 solves) against the bare physics of the same episode,
+    the zero controller at replan_every=1 and the MPC at the control rate, interleaved."""
+    plant = MujocoPlant(MODELS_DIR / "point_mass.xml", dt=task.dt, timestep=0.001)
+    model, data = plant.model, plant.data
+    n_steps = (task.K + 1) * plant.steps_per_interval
+    mpc = MPC(config)
+
+    def bare():
+        plant.reset(task.x_start)
+        mujoco.mj_step(model, data, n_steps)
+
+    contenders = {
+        f"bare physics: mj_step(m, d, {n_steps})": bare,
+        "zero controller, replan_every=1": lambda: run_episode(Zeros(), plant, task, wind,
+                                                               replan_every=1),
+        "MPC, replan_every=1": lambda: run_episode(mpc, plant, task, wind, replan_every=1),
+        "MPC, control rate (51 solves)": lambda: run_episode(mpc, plant, task, wind),
+    }
+    times = interleaved(contenders, rounds=rounds)
+    floor = np.median(next(iter(times.values())))
+    print(f"mpc-wind episodes, MuJoCo RK4 1 kHz, {n_steps} physics steps, {rounds} interleaved "
+          f"rounds (controller reset included)")
+    print(f"  {'':<38} {'median':>9} {'p95':>9} {'/ bare':>7}")
+    for name, t in times.items():
+        print(f"  {name:<38} {np.median(t) * 1e3:6.1f} ms {np.percentile(t, 95) * 1e3:6.1f} ms "
+              f"{np.median(t) / floor:6.1f}x")
+    run = run_episode(mpc, plant, task, wind, replan_every=1)
+    methods = {m: run.solve_methods.count(m) for m in sorted(set(run.solve_methods))}
+    print(f"  replan_every=1: solve_time median {np.median(run.solve_times) * 1e6:.1f} us, "
+          f"p95 {np.percentile(run.solve_times, 95) * 1e6:.1f} us, act median "
+          f"{np.median(run.act_times) * 1e6:.1f} us; paths {methods}, "
+          f"{int(run.solver_failed.sum())} failed")
 
 
 def main() -> None:
@@ -157,22 +213,17 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=15)
     args = parser.parse_args()
     task, config = Task(), MPCConfig()
-    winds = [GaussianWind(task.wind_covariance, s).draws(task.K + 1) for s in range(args.seeds)]
+    print(f"load average at start {_load()} (2 cores)\n")
     print("per-step solve, median and p95 over the states of each set")
-    for name, (set_task, episodes) in state_sets(args.seeds).items():
-        per_step_set(name, set_task, episodes, config)
+    for name, (set_task, episode_states) in state_sets(args.seeds).items():
+        per_step_set(name, set_task, episode_states, config)
+    wind = GaussianWind(task.wind_covariance, 0).draws(task.K + 1)
+    episodes(task, config, wind, args.rounds)
+    print(f"\nload average at end {_load()}")
 
-    episodes = {}
-    for integrator in ("rk4", "euler"):
-        p = MujocoPlant(MODELS_DIR / "point_mass.xml", dt=task.dt, timestep=0.001,
-                        integrator=integrator)
-        episodes[f"mpc-wind, MuJoCo {integrator.upper()} 1 kHz"] = (
-            lambda p=p: run_episode(MPC(config), p, task, winds[0]))
-    times = interleaved(episodes, rounds=args.rounds)
-    print(f"whole 51-step episodes (controller reset included), {args.rounds} rounds")
-    for name, t in times.items():
-        print(f"{name:<30} median {np.median(t) * 1e3:6.1f} ms   p95 "
-              f"{np.percentile(t, 95) * 1e3:6.1f} ms")
+
+def _load() -> str:
+    return " ".join(f"{v:.2f}" for v in os.getloadavg())
 
 
 if __name__ == "__main__":

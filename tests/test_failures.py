@@ -136,3 +136,13 @@ def test_a_half_percent_overshoot_is_counted_at_every_physics_step(capsys):
     data = json.loads(Path("out.json").read_text())
     assert data["bound_violation_steps"] == data["physics_steps"] == 5100
     assert data["control_bound_violation"] == pytest.approx(0.005 * 2.0, rel=1e-9)
+
+
+def test_a_discount_too_small_for_double_precision_is_one_line(capsys):
+    """1e-20 over a 10-step horizon weighs the last stage 1e-180 of the first: the condensed
+    Hessian would be singular ("Singular matrix" from deep inside the MPC's reset)."""
+    code = main(["run", "mpc-wind", "--sim", "analytic", "--no-record", "--set",
+                 "mpc.discount=1e-20"])
+    err = capsys.readouterr().err
+    assert code == 2 and "mpc.discount=1e-20 with mpc.horizon=10" in err
+    assert "Singular" not in err and err.count("\n") == 1

@@ -15,6 +15,7 @@ from controllers.task import Task
 
 TERMINALS = ("seed", "dare")
 BACKENDS = ("clarabel", "cvxpy")
+DISCOUNT_FLOOR = 1e-12
 
 # Call times are sums of physics steps (0.1 * 3 = 0.30000000000000004): a whole number of
 # intervals is recognised to this fraction of an interval, far below any physics step.
@@ -50,6 +51,14 @@ class MPCConfig:
             raise ValueError(f"mpc.horizon must be an integer >= 1, got {self.horizon!r}")
         if not (isinstance(self.discount, (int, float)) and 0 < self.discount <= 1):
             raise ValueError(f"mpc.discount must be a number in (0, 1], got {self.discount!r}")
+        # The last stage weighs discount^(N-1) against the first's 1: below ~1e-12 of it, the
+        # condensed Hessian is singular in double precision (its condition is ~1/that).
+        if self.discount ** (self.horizon - 1) < DISCOUNT_FLOOR:
+            least = DISCOUNT_FLOOR ** (1 / max(self.horizon - 1, 1))
+            raise ValueError(f"mpc.discount={self.discount!r} with mpc.horizon={self.horizon} "
+                             f"weighs the last stage {self.discount ** (self.horizon - 1):.3g} "
+                             f"of the first, below double precision's reach; use "
+                             f"mpc.discount >= {least:.3g} or a shorter horizon")
         if self.terminal not in TERMINALS:
             raise ValueError(f"mpc.terminal must be one of {', '.join(TERMINALS)}, "
                              f"got {self.terminal!r}")

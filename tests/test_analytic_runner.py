@@ -38,25 +38,38 @@ def test_episode_shapes(task, plan):
     assert episode.physics_times[-1] == pytest.approx(5.1)
 
 
-@pytest.mark.parametrize("plant", ["analytic", "mujoco"])
-def test_in_the_seeds_wind_the_plan_drifts_far_away(task, plan, plant):
-    """Seed Fig. 2, over 100 seeds. Open loop and linear, the drift is exactly
-    p_end = sum_j (n - 1 - j) dt w_j[v]: a kick at the end of interval j moves the robot for
-    the n - 1 - j intervals left. Per axis its sd is sqrt(0.1 dt^2 sum m^2) = 6.55 m, so the
-    final distance is Rayleigh(6.55): P(< 1 m) = 1.2 %. MuJoCo's constant wind force moves the
-    robot dt / 2 further per kick: lever n - 1/2 - j."""
+@pytest.mark.parametrize("plant, seeds", [("analytic", 100), ("mujoco", 10)])
+def test_in_the_seeds_wind_the_plan_drifts_by_the_closed_form(task, plan, plant, seeds):
+    """Open loop and linear, the drift is exactly p_end = sum_j (n - 1 - j) dt w_j[v]: a kick
+    at the end of interval j moves the robot for the n - 1 - j intervals left; MuJoCo's
+    constant wind force moves it dt / 2 further per kick: lever n - 1/2 - j. Both plants are
+    affine in the kicks (linear dynamics, a force linear in w), so a wrong lever, sign or
+    offset shows on every seed: 10 MuJoCo episodes check what 100 did, at the same 1e-9."""
     shift = 0.5 if plant == "mujoco" else 0.0
     n = task.K + 1
-    errors = []
-    for seed in range(100):
+    for seed in range(seeds):
         w = GaussianWind(task.wind_covariance, seed).draws(n)
         final = run_open_loop(task, plan, w, plant=plant).physics_states[-1]
         lever = (n - 1 + shift - np.arange(n)) * task.dt
         np.testing.assert_allclose(final[:2], lever @ w[:, 2:], atol=1e-9)
-        errors.append(np.linalg.norm(final[:2]))
-    # Binomial(100, 0.012): 10 or more seeds under 1 m has probability < 1e-6.
-    assert np.count_nonzero(np.array(errors) < 1.0) < 10
-    assert np.median(errors) > 3.0  # the Rayleigh median is 7.7 m
+
+
+def test_in_the_seeds_wind_the_plan_drifts_far_away(task):
+    """Seed Fig. 2 over 1000 seeds, from the closed form above (MuJoCo's lever). Per axis the
+    drift's sd is sigma = sqrt(0.1 dt^2 sum (n - 1/2 - j)^2) = 6.65 m, so the final distance is
+    Rayleigh(sigma): P(< 1 m) = 1 - exp(-1 / (2 sigma^2)) = 1.12 %, median sigma sqrt(2 ln 2)
+    = 7.83 m. Binomial(1000, 0.0112): 28 or more seeds under 1 m has probability 1.6e-5; the
+    sample median's sd is 1 / (2 f(m) sqrt(1000)) = 0.18 m (f the Rayleigh density at m), so
+    it lies in 7.83 +- 0.72 (4 sd). A lever off by 10 % fails the median."""
+    n = task.K + 1
+    lever = (n - 0.5 - np.arange(n)) * task.dt
+    sigma = np.sqrt(0.1 * lever @ lever)
+    assert sigma == pytest.approx(6.65, abs=0.005)
+    errors = np.array([np.linalg.norm(lever @ GaussianWind(task.wind_covariance, seed)
+                                      .draws(n)[:, 2:]) for seed in range(1000)])
+    assert np.count_nonzero(errors < 1.0) < 28
+    median = sigma * np.sqrt(2 * np.log(2))
+    assert abs(np.median(errors) - median) <= 0.72
 
 
 def test_timestep_must_divide_dt():

@@ -6,7 +6,6 @@ about 0 instead of the goal, a statistic of the wrong array or a tolerance off b
 change a number these tests compare.
 """
 
-import dataclasses
 import math
 
 import numpy as np
@@ -175,4 +174,3 @@ def test_summary_counts_steps_physics_steps_and_solver_failures(task):
     assert data["solve_ms"]["median"] == pytest.approx(
         float(np.median(episode.solve_times)) * 1e3, rel=1e-12)
     assert data["solve_ms"]["max"] == pytest.approx(max(episode.solve_times) * 1e3, rel=1e-12)
-    assert dataclasses.is_dataclass(episode)

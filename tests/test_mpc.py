@@ -5,6 +5,7 @@ import pytest
 import scipy.linalg
 
 from controllers.base import SolveStatus
+from controllers.model import double_integrator, zoh
 from controllers.mpc import (
     MPC,
     ClarabelSolver,
@@ -14,7 +15,6 @@ from controllers.mpc import (
     condense,
     make_solver,
 )
-from controllers.trajectory import OpenLoop
 from harness.plants.mujoco import MujocoPlant
 from harness.runner import run_episode
 from harness.scenarios import MODELS_DIR
@@ -29,15 +29,16 @@ def random_states(rng, n):
 @pytest.mark.parametrize("config", [MPCConfig(), MPCConfig(terminal="dare"),
                                     MPCConfig(discount=0.9, horizon=15)])
 def test_fast_path_equals_the_cvxpy_reference(task, rng, config):
-    """Both are certified optima of the same strictly convex problem, refined to rounding, so
-    they agree far inside 1e-6; an error in the condensed matrices would show at 1e-2."""
+    """Both are certified optima of the same strictly convex problem, refined to rounding
+    (cond(KKT) ~1e3 x eps x |U| ~ 1e-12, tests/test_mpc_warm.py), so they agree to the
+    README's 1e-9; an error in the condensed matrices would show at 1e-2."""
     problem = condense(task, config)
     fast, reference = ClarabelSolver(problem), CvxpySolver(task, config, problem)
     saturated = 0
     for x in random_states(rng, 150):
         a, b = fast.solve(x, task.x_goal), reference.solve(x, task.x_goal)
         assert a.ok and b.ok
-        np.testing.assert_allclose(a.controls, b.controls, rtol=0, atol=1e-6)
+        np.testing.assert_allclose(a.controls, b.controls, rtol=0, atol=1e-9)
         saturated += np.linalg.norm(a.controls[0]) > task.a_max * (1 - 1e-9)
     assert 30 <= saturated <= 120  # both regimes were exercised
 
@@ -117,7 +118,10 @@ def test_without_wind_mpc_converges_to_the_goal(task):
     steps = 200
     episode = run_episode(MPC(), mujoco_plant(task), task, np.zeros((steps, 4)))
     distance = np.linalg.norm(episode.interval_states[:, :2] - task.x_goal[:2], axis=1)
-    assert distance[-1] < 1e-2
+    # The README's figures at its precision: 9e-6 m after 200 steps, still 0.5 m short after
+    # the report's 51 (its Fig. 3). Certified solves and RK4 make both exact to ~1e-12.
+    assert f"{distance[-1]:.0e}" == "9e-06"
+    assert f"{distance[51]:.1f}" == "0.5"
     # After the first second (the start velocity points away from the goal) the distance,
     # sampled each second, keeps shrinking.
     per_second = distance[10::10]
@@ -125,42 +129,83 @@ def test_without_wind_mpc_converges_to_the_goal(task):
     assert np.linalg.norm(episode.physics_controls, axis=1).max() <= task.a_max * (1 + 1e-12)
 
 
-def test_in_the_seeds_wind_mpc_ends_far_closer_than_open_loop(task, plan):
-    """200 paired seeds, the same wind for both. Measured: median final distance 0.98 m (MPC)
-    against 8.4 m (open loop), ratio 8.5, MPC closer on every seed. Asserted with margin:
-    ratio of medians >= 4 and MPC closer on >= 95 % of the seeds."""
-    plant = mujoco_plant(task)
+def fly_at_control_rate(controller, task, w, holds=1):
+    """The MPC's closed loop on MuJoCo RK4 in the seed's wind, at the controller's calls, as a
+    plain loop: the wind force w[v] / dt is a constant acceleration over the interval, so each
+    hold of tau = dt / holds is exactly x' = A_tau x + B_tau (u + w[v] / dt), which RK4
+    reproduces to ~1e-13 (tests/test_twin_and_residual.py holds this loop to the MuJoCo plant,
+    in closed loop and hold by hold). Physics is not what these tests test; the MPC is.
+
+    Returns:
+      (final position, largest ||u|| applied, whether any solve failed).
+    """
+    A, B = zoh(*double_integrator(), task.dt / holds)
+    controller.reset(task)
+    x, peak, failed = task.x_start.copy(), 0.0, False
+    for i in range(len(w) * holds):
+        u = controller.act(i * task.dt / holds, x)
+        peak = max(peak, float(np.hypot(*u)))
+        failed |= controller.last_solve.status is not SolveStatus.SOLVED
+        x = A @ x + B @ (u + w[i // holds, 2:] / task.dt)
+    return x[:2], peak, failed
+
+
+def open_loop_final(task, w):
+    """Open loop on MuJoCo, closed form: the plan ends at the goal, and each kick moves the
+    robot (n - 1/2 - j) dt (test_analytic_runner checks it on MuJoCo to 1e-9)."""
+    n = len(w)
+    return task.x_goal[:2] + ((n - 0.5 - np.arange(n)) * task.dt) @ w[:, 2:]
+
+
+@pytest.mark.slow
+def test_in_the_seeds_wind_mpc_ends_far_closer_than_open_loop(task):
+    """200 paired seeds, the same wind for both. The README's figures at the precision it
+    states: median final distance 0.98 m (MPC) against 8.4 m (open loop), ratio 8.5, MPC closer
+    on every seed. And a threshold that any 200 seeds would meet, derived from the
+    distributions: open loop ends Rayleigh(sigma) with sigma = sqrt(0.1 dt^2 sum (n - 1/2 -
+    j)^2) = 6.55 m, median 7.71 m, whose sample median over n = 200 has sd
+    1 / (2 f(m) sqrt(n)) = 0.39 m (f the Rayleigh density at the median); the MPC's final
+    offset is ~Gaussian too (median 0.98 m: sigma ~0.83 m), sample-median sd 0.05 m. Four sd
+    each way: ratio >= (7.71 - 1.57) / (0.98 + 0.2) = 5.2."""
     controller = MPC()
     open_loop, closed_loop, max_norm = [], [], 0.0
     for seed in range(200):
         w = GaussianWind(task.wind_covariance, seed).draws(task.K + 1)
-        open_loop.append(np.linalg.norm(
-            run_episode(OpenLoop(plan), plant, task, w).physics_states[-1, :2]))
-        episode = run_episode(controller, plant, task, w)
-        closed_loop.append(np.linalg.norm(episode.physics_states[-1, :2]))
-        max_norm = max(max_norm, np.linalg.norm(episode.physics_controls, axis=1).max())
-        assert not episode.solver_failed.any()
+        open_loop.append(np.linalg.norm(open_loop_final(task, w)))
+        final, peak, failed = fly_at_control_rate(controller, task, w)
+        closed_loop.append(np.linalg.norm(final))
+        max_norm = max(max_norm, peak)
+        assert not failed
     open_loop, closed_loop = np.array(open_loop), np.array(closed_loop)
-    assert np.median(open_loop) / np.median(closed_loop) >= 4
-    assert np.mean(closed_loop < open_loop) >= 0.95
+    ratio = np.median(open_loop) / np.median(closed_loop)
+    assert f"{np.median(closed_loop):.2f} {np.median(open_loop):.1f} {ratio:.1f}" == \
+        "0.98 8.4 8.5"
+    assert np.all(closed_loop < open_loop)
+    assert ratio >= 5.2
     assert max_norm <= task.a_max * (1 + 1e-12)
 
 
-def test_replanning_faster_keeps_the_bound_and_does_not_worsen_the_median(task):
-    """Paired seeds, re-planning every 10 physics steps (100 Hz) against every dt (10 Hz),
-    still planning on the dt model. Measured over 30 seeds: median 1.28 m against 1.38 m."""
-    plant = mujoco_plant(task)
+@pytest.mark.slow
+def test_replanning_faster_keeps_the_bound_and_does_not_worsen_the_final_distance(task):
+    """30 paired seeds, re-planning every 10 physics steps (100 Hz) against every dt (10 Hz),
+    still planning on the dt model. The README's figures: median 1.28 m against 1.38 m. And
+    the paired claim with a margin derived from the data: the mean paired difference
+    (faster - every dt) is -0.026 m with standard error 0.0097 m over these seeds; "does not
+    worsen" is asserted as mean <= +3 standard errors of the pairs (a true mean <= 0 passes
+    any seed set with probability >= 99.8 %, where comparing two medians with no margin
+    failed on one seed set in six)."""
     controller = MPC()
     every_dt, faster = [], []
     for seed in range(30):
         w = GaussianWind(task.wind_covariance, seed).draws(task.K + 1)
-        every_dt.append(np.linalg.norm(run_episode(controller, plant, task, w)
-                                       .physics_states[-1, :2]))
-        episode = run_episode(controller, plant, task, w, replan_every=10)
-        assert len(episode.times) == 10 * (task.K + 1)
-        assert np.linalg.norm(episode.physics_controls, axis=1).max() <= task.a_max * (1 + 1e-12)
-        faster.append(np.linalg.norm(episode.physics_states[-1, :2]))
-    assert np.median(faster) <= np.median(every_dt)
+        final, peak, failed = fly_at_control_rate(controller, task, w)
+        every_dt.append(np.linalg.norm(final))
+        final, peak, failed = fly_at_control_rate(controller, task, w, holds=10)
+        assert peak <= task.a_max * (1 + 1e-12) and not failed
+        faster.append(np.linalg.norm(final))
+    assert f"{np.median(faster):.2f} {np.median(every_dt):.2f}" == "1.28 1.38"
+    difference = np.array(faster) - np.array(every_dt)
+    assert difference.mean() <= 3 * difference.std(ddof=1) / np.sqrt(len(difference))
 
 
 class FailingAt:

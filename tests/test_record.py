@@ -298,3 +298,154 @@ def test_ctrl_c_in_a_streams_teardown_is_reported_not_swallowed(tmp_path):
     assert result.stderr == ("python -m harness: interrupted; wrote out.json; not written: "
                              "out.rrd\n")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out.json"]
+
+
+# Values read back from the .rrd, each against a computation made here from the inputs (the
+# wind seed, the physics' closed form, an independent run): a series logged from the wrong
+# array, with the wrong scale or at the wrong times fails. Rerun keeps Scalars as float64
+# (compared to rounding) and positions and vectors as float32 (6e-8 relative: 1e-6).
+FLOAT32 = 1e-6
+
+
+def series(chunks, name, timeline="sim_time"):
+    """(times in ns, values) of an entity's temporal chunks, in time order."""
+    times, values = [], []
+    for chunk in chunks:
+        batch = chunk.to_record_batch()
+        if name in batch.schema.names and timeline in chunk.timeline_names:
+            stamps = batch.column(timeline).to_numpy(zero_copy_only=False)
+            times += list(np.asarray(stamps).astype("int64"))
+            values += batch.column(name).to_pylist()
+    order = np.argsort(times, kind="stable")
+    return np.array(times)[order], [values[i] for i in order]
+
+
+def seconds_ns(t):
+    return np.round(np.asarray(t) * 1e9).astype("int64")
+
+
+@pytest.fixture(scope="module")
+def seed4_kicks():
+    from controllers.task import Task
+    from harness.wind import GaussianWind
+
+    return GaussianWind(Task().wind_covariance, 4).draws(Task().K + 1)
+
+
+def test_wind_force_series_and_arrows_are_mass_times_the_kick_over_dt(recording, mpc_run,
+                                                                      seed4_kicks):
+    """The seed's kick w_k pushes with mass * w_k[v] / dt for the interval (1 kg, 0.1 s): a
+    staircase with two points per interval, at k dt and just before (k + 1) dt, and one arrow
+    per interval at the interval's start, WIND_ARROW m per N."""
+    batches, _ = read(recording)
+    force = seed4_kicks[:, 2:] / 0.1
+    times, values = series(batches["/wind/force"], "Scalars:scalars")
+    k = np.arange(51)
+    starts, ends = seconds_ns(k * 0.1), seconds_ns((k + 1) * 0.1 - 1e-9)
+    np.testing.assert_allclose(times, np.column_stack([starts, ends]).ravel(), rtol=0, atol=2)
+    np.testing.assert_allclose(np.array(values), np.repeat(force, 2, axis=0), rtol=1e-14)
+    times, vectors = series(batches["/world/wind"], "Arrows2D:vectors")
+    np.testing.assert_allclose(times, starts, rtol=0, atol=2)
+    np.testing.assert_allclose(np.array(vectors).reshape(-1, 2), 0.1 * force, rtol=FLOAT32)
+    _, origins = series(batches["/world/wind"], "Arrows2D:origins")
+    np.testing.assert_allclose(np.array(origins).reshape(-1, 2),
+                               mpc_run.episode.physics_states[:-1:100, :2], rtol=FLOAT32,
+                               atol=FLOAT32)
+
+
+def test_control_arrows_start_at_the_robot_and_are_a_quarter_metre_per_unit(recording,
+                                                                            mpc_run):
+    batches, _ = read(recording)
+    episode = mpc_run.episode
+    times, vectors = series(batches["/world/control"], "Arrows2D:vectors")
+    np.testing.assert_allclose(times, seconds_ns(np.arange(51) * 0.1), rtol=0, atol=2)
+    np.testing.assert_allclose(np.array(vectors).reshape(-1, 2), 0.25 * episode.controls,
+                               rtol=FLOAT32, atol=FLOAT32)
+    _, origins = series(batches["/world/control"], "Arrows2D:origins")
+    np.testing.assert_allclose(np.array(origins).reshape(-1, 2), episode.states[:-1, :2],
+                               rtol=FLOAT32)
+    steps, _ = series(batches["/world/control"], "Arrows2D:vectors", timeline="step")
+    np.testing.assert_array_equal(steps, np.arange(51))
+
+
+def test_model_residual_series_is_the_wind_forces_in_interval_push(recording, seed4_kicks):
+    """On MuJoCo RK4 the one-step residual is (dt / 2) w_k[v] in position and 0 in velocity
+    (tests/test_mujoco_plant.py), so its norm is 0.05 |w_k[v]|, to RK4's ~1e-13."""
+    batches, _ = read(recording)
+    times, values = series(batches["/residual/model"], "Scalars:scalars")
+    np.testing.assert_allclose(times, seconds_ns(np.arange(51) * 0.1), rtol=0, atol=2)
+    expected = 0.05 * np.linalg.norm(seed4_kicks[:, 2:], axis=1)
+    np.testing.assert_allclose(np.ravel(values), expected, rtol=0, atol=1e-10)
+
+
+def test_twin_series_is_mujoco_minus_an_independent_analytic_run(recording, mpc_run):
+    """The twin panel is ||MuJoCo - analytic|| at each call; the analytic side is rebuilt here
+    by a run of a fresh MPC on the analytic plant with the seed's kicks (not the experiment's
+    twin path). At call 1 both loops applied the same u_0, so the gap is exactly the wind
+    force's push (dt / 2) |w_0[v]|; after that the loops part."""
+    from controllers.mpc import MPC
+    from harness.plants.analytic import AnalyticPlant
+    from harness.runner import run_episode
+
+    task = mpc_run.scenario.task
+    ideal = run_episode(MPC(), AnalyticPlant(dt=task.dt, timestep=0.001), task,
+                        mpc_run.episode.disturbances)
+    gap = np.linalg.norm(mpc_run.episode.states - ideal.states, axis=1)
+    batches, _ = read(recording)
+    times, values = series(batches["/residual/twin"], "Scalars:scalars")
+    np.testing.assert_allclose(times, seconds_ns(np.arange(51) * 0.1), rtol=0, atol=2)
+    np.testing.assert_allclose(np.ravel(values), gap[:-1], rtol=0, atol=1e-10)
+    assert values[0] == [0.0]
+    w0 = mpc_run.episode.disturbances[0, 2:]
+    assert values[1][0] == pytest.approx(0.05 * np.linalg.norm(w0), rel=1e-9)
+    assert max(np.ravel(values)) > 5 * values[1][0]  # the loops do part (0.17 m here)
+
+
+def test_solve_and_call_time_series_are_the_episodes_per_step(recording, mpc_run):
+    """The solve-time panel is last_solve.solve_time in ms at each call that reported one, on
+    both timelines; the call panel is the wall time of every act(), in ms. Distinct arrays:
+    a series logged from the other fails."""
+    episode = mpc_run.episode
+    batches, _ = read(recording)
+    times, values = series(batches["/solve/time_ms"], "Scalars:scalars")
+    np.testing.assert_allclose(times, seconds_ns(episode.times), rtol=0, atol=2)
+    np.testing.assert_array_equal(np.ravel(values), episode.solve_times * 1e3)
+    steps, _ = series(batches["/solve/time_ms"], "Scalars:scalars", timeline="step")
+    np.testing.assert_array_equal(steps, np.arange(51))
+    _, calls = series(batches["/solve/act_ms"], "Scalars:scalars")
+    np.testing.assert_array_equal(np.ravel(calls), episode.act_times * 1e3)
+    assert np.all(np.ravel(calls) >= np.ravel(values))  # a call includes its solve
+
+
+def test_distance_to_goal_and_controls_are_logged_at_physics_rate(recording, mpc_run):
+    episode = mpc_run.episode
+    batches, _ = read(recording)
+    times, values = series(batches["/error/distance_to_goal"], "Scalars:scalars")
+    np.testing.assert_allclose(times, seconds_ns(np.arange(5101) * 0.001), rtol=0, atol=2)
+    p = episode.physics_states[:, :2]
+    np.testing.assert_allclose(np.ravel(values), np.hypot(p[:, 0], p[:, 1]), rtol=1e-14)
+    times, u = series(batches["/control/u"], "Scalars:scalars")
+    np.testing.assert_allclose(times, seconds_ns(np.arange(5100) * 0.001), rtol=0, atol=2)
+    np.testing.assert_array_equal(np.array(u)[:, :2], episode.physics_controls)
+
+
+def test_the_file_is_a_complete_recording_when_it_is_renamed_into_place(tmp_path,
+                                                                       nominal_run,
+                                                                       monkeypatch):
+    """At the moment of the rename the temporary file must already read back whole (footer,
+    manifest, every sample): checked inside os.replace itself, before delegating."""
+    import harness.files as files
+
+    real_replace = files.os.replace
+    seen = []
+
+    def replace(src, dst):
+        batches, reader = read(src)
+        assert reader.recordings()
+        path = column(batches["/world/path"], "Points2D:positions")
+        seen.append((Path(dst).name, len(path)))
+        return real_replace(src, dst)
+
+    monkeypatch.setattr(files.os, "replace", replace)
+    write_recording(tmp_path / "whole.rrd", [nominal_run])
+    assert seen == [("whole.rrd", len(nominal_run.episode.physics_states))]

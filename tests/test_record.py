@@ -343,6 +343,7 @@ def test_wind_force_series_and_arrows_are_mass_times_the_kick_over_dt(recording,
     k = np.arange(51)
     starts, ends = seconds_ns(k * 0.1), seconds_ns((k + 1) * 0.1 - 1e-9)
     np.testing.assert_allclose(times, np.column_stack([starts, ends]).ravel(), rtol=0, atol=2)
+    assert np.all(times[1:-1:2] < times[2::2])  # each step ends before the next one starts
     np.testing.assert_allclose(np.array(values), np.repeat(force, 2, axis=0), rtol=1e-14)
     times, vectors = series(batches["/world/wind"], "Arrows2D:vectors")
     np.testing.assert_allclose(times, starts, rtol=0, atol=2)
@@ -449,3 +450,17 @@ def test_the_file_is_a_complete_recording_when_it_is_renamed_into_place(tmp_path
     monkeypatch.setattr(files.os, "replace", replace)
     write_recording(tmp_path / "whole.rrd", [nominal_run])
     assert seen == [("whole.rrd", len(nominal_run.episode.physics_states))]
+
+
+def test_distance_is_to_a_goal_other_than_the_origin(tmp_path):
+    """The distance panel with the goal at [1, -2]: ||p - g||, not ||p|| (analytic plant: the
+    physics is not what is tested)."""
+    scenario = scenarios.with_overrides(scenarios.get("mpc-wind"),
+                                        ["sim.plant=analytic", "task.x_goal=[1,-2,0,0]",
+                                         "steps=5"])
+    run = run_scenario(scenario, seed=0)
+    path = write_recording(tmp_path / "goal.rrd", [run])
+    _, values = series(read(path)[0]["/error/distance_to_goal"], "Scalars:scalars")
+    p = run.episode.physics_states[:, :2]
+    np.testing.assert_allclose(np.ravel(values), np.hypot(p[:, 0] - 1, p[:, 1] + 2),
+                               rtol=1e-14)

@@ -144,7 +144,10 @@ def slow(fd):
     print("logging", flush=True)
     time.sleep(60)
 os.fsync = slow
-run = run_scenario(scenarios.get("lqr-nominal"), seed=0)
+# The analytic plant: the physics is not what is tested, and MuJoCo's import and run cost
+# the subprocess a second.
+run = run_scenario(scenarios.with_overrides(scenarios.get("lqr-nominal"),
+                                            ["sim.plant=analytic"]), seed=0)
 record.write_recording(sys.argv[1], [run])
 """
 

@@ -114,3 +114,36 @@ def test_open_loop_on_mujoco_in_wind_moves_on_the_ideal_plant_with_the_push_as_a
                                                       dt=task.dt, timestep=0.001), task, w)
     lever = (task.K + 0.5 - np.arange(task.K + 1)) * task.dt
     np.testing.assert_allclose(physics.states[-1, :2], lever @ w[:, 2:], rtol=0, atol=1e-9)
+
+
+def test_twin_difference_stops_where_either_run_diverged():
+    """A diverged episode ends early (its states stop at the last valid one): the difference
+    is defined on the calls both runs made, whichever stopped first."""
+    from types import SimpleNamespace
+
+    from harness.experiment import Run
+
+    long, short = np.arange(24.0).reshape(6, 4), np.ones((3, 4))
+    for physics, ideal in ((long, short), (short, long)):
+        run = Run(scenario=None, seed=0, plan=None, episode=SimpleNamespace(states=physics),
+                  twin=SimpleNamespace(states=ideal))
+        np.testing.assert_array_equal(run.twin_difference, physics[:3] - ideal[:3])
+
+
+def test_the_twin_gets_a_fresh_controller_of_its_own():
+    """README: a twin run uses a fresh controller from the same factory. A controller with
+    state across episodes then acts the same on both plants (without wind the ideal plant is
+    MuJoCo to rounding); the episode's own instance, reused, would continue its count."""
+    scenario = scenarios.with_overrides(scenarios.get("lqr-nominal"),
+                                        ["controller=user_controllers:make_aging", "steps=5"])
+    run = run_scenario(scenario, seed=0, twin=True)
+    np.testing.assert_array_equal(run.twin.controls, run.episode.controls)
+    np.testing.assert_allclose(run.episode.controls[:, 0], 0.01 * np.arange(1, 6))
+
+
+def test_call_times_when_replanning_within_the_interval(task):
+    """Calls every replan_every physics steps: at i * replan_every * timestep, not once per dt
+    (the recording's and the warm start's clock)."""
+    plant = AnalyticPlant(dt=task.dt, timestep=0.001)
+    episode = run_episode(MPC(), plant, task, np.zeros((3, 4)), replan_every=25)
+    np.testing.assert_allclose(episode.times, 0.025 * np.arange(12), rtol=0, atol=1e-15)

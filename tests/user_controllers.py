@@ -150,3 +150,22 @@ class Overshoot:
 
 def make_overshoot():
     return Overshoot()
+
+
+class Aging:
+    """Coasts less with every call it has ever made, reset or not: a controller with state
+    across episodes, which only a fresh instance per episode runs the same way twice."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def reset(self, task):
+        pass
+
+    def act(self, t, x):
+        self.calls += 1
+        return np.array([0.01 * self.calls, 0.0])
+
+
+def make_aging():
+    return Aging()

@@ -48,7 +48,7 @@ import pyarrow.parquet as pq
 from controllers.trajectory import TrajectoryError
 from harness import scenarios
 from harness.experiment import Setup, prepare, run_seed
-from harness.files import atomic_path, check_writable, write_text
+from harness.files import atomic_path, check_writable, json_ready, write_text
 from harness.metrics import report
 from harness.scenarios import Scenario
 
@@ -351,7 +351,16 @@ def flatten_metrics(data: dict) -> dict[str, float | None]:
     for key, value in data.items():
         if key not in ("config", "seed"):
             visit(key, value)
+    # Keys that are null in a healthy run and a dict in a bad one (`diverged`, `twin`) would
+    # otherwise give columns only to the bad rows, and the metric columns are fixed by the
+    # first row that reaches disk: the bad rows' columns would be dropped. Name them always.
+    if out.pop("diverged", None) is None:
+        for name in DIVERGED_COLUMNS:
+            out.setdefault(name, None)
     return out
+
+
+DIVERGED_COLUMNS = ("diverged_time", "diverged_physics_step", "diverged_control_step")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -397,7 +406,8 @@ class Manifest:
         fields = [pa.field("config", pa.string()), pa.field("config_hash", pa.string()),
                   pa.field("scenario", pa.string()), pa.field("controller", pa.string()),
                   pa.field("sim", pa.string()), pa.field("seed", pa.int64())]
-        fields += [pa.field(k, sweep_types[k]) for k in self.sweep_keys]
+        # A sweep over `controller` is already the identity column of that name.
+        fields += [pa.field(k, sweep_types[k]) for k in self.sweep_keys if k not in IDENTITY]
         fields += [pa.field("error", pa.string()), pa.field("wall_s", pa.float64())]
         # Every metric is float64: an error row's nulls and a count's integers then never give
         # two part files two types for one column (readers take the first file's schema).
@@ -503,7 +513,7 @@ def prepare_directory(directory: Path, configs: Sequence[Configuration], *,
     wanted = Manifest.of(configs)
     if directory.exists() and not directory.is_dir():
         raise ValueError(f"--out {directory} is a file; give a directory")
-    if directory.is_dir() and any(directory.iterdir()):
+    if directory.is_dir() and any(p.name != LOCK for p in directory.iterdir()):
         if not resume:
             raise ValueError(f"--out {directory} is not empty; add --resume to continue the "
                              f"campaign there, or choose another --out")
@@ -677,6 +687,29 @@ def chunk_size(todo: int, workers: int) -> int:
     return max(1, min(MAX_CHUNK, math.ceil(todo / (4 * workers))))
 
 
+# A campaign's rows and its list of pending chunks live in the parent's memory: ten million
+# episodes (~2 GB of rows at ~200 B each, weeks of CPU at ~30 ms each) is beyond any use here.
+MAX_EPISODES = 10_000_000
+# Seeds are an int64 column.
+MAX_SEED = 2**63 - 1
+
+
+def check_size(n_configs: int, seeds: range) -> None:
+    """Refuse a campaign too large to hold or with seeds beyond the int64 column.
+
+    Raises:
+      ValueError: naming --seeds (or --first-seed) and the limit.
+    """
+    if seeds.stop - 1 > MAX_SEED:
+        raise ValueError(f"--first-seed + --seeds - 1 = {seeds.stop - 1} is beyond the "
+                         f"largest seed a campaign stores ({MAX_SEED}, an int64)")
+    episodes = n_configs * len(seeds)
+    if episodes > MAX_EPISODES:
+        raise ValueError(f"{n_configs} configuration(s) x --seeds {len(seeds)} = {episodes} "
+                         f"episodes, over the limit of {MAX_EPISODES}; run fewer seeds (a "
+                         f"median's interval narrows as 1/sqrt(seeds): 10 000 is plenty)")
+
+
 def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
                  directory: str | os.PathLike | None = None,
                  executor: CampaignExecutor | None = None, workers: int | None = None,
@@ -698,15 +731,17 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
 
     seeds = _as_range(seeds)
     configs = tuple(configs)
+    check_size(len(configs), seeds)
     if directory is None:
         with tempfile.TemporaryDirectory(prefix="campaign-") as scratch:
             return run_campaign(configs, seeds, directory=scratch, executor=executor,
                                 workers=workers, radius=radius, progress=progress,
                                 flush_rows=flush_rows, flush_seconds=flush_seconds)
     directory = Path(directory)
-    manifest, done = prepare_directory(directory, configs, resume=resume)
-    started = time.perf_counter()
     with contextlib.ExitStack() as stack:
+        stack.enter_context(_exclusive(directory))
+        manifest, done = prepare_directory(directory, configs, resume=resume)
+        started = time.perf_counter()
         if executor is None:
             executor = stack.enter_context(open_executor(workers=workers))
         writer = PartWriter(directory, manifest, _sweep_types(configs), flush_rows=flush_rows,
@@ -719,6 +754,34 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
     return CampaignResult(directory=directory, configurations=configs, seeds=seeds, rows=rows,
                           summary=summary, episodes_run=writer.written, elapsed_s=elapsed,
                           worker_deaths=deaths)
+
+
+LOCK = ".campaign.lock"
+
+
+@contextlib.contextmanager
+def _exclusive(directory: Path) -> Iterator[None]:
+    """Hold DIR for this campaign: a second campaign (or a resume) there at the same time
+    would write the same seeds twice. An advisory lock (flock) that the kernel drops when the
+    process dies, so a killed campaign never leaves DIR locked.
+
+    Raises:
+      ValueError: another process holds DIR.
+    """
+    import fcntl
+
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        handle = open(directory / LOCK, "a+")  # noqa: SIM115 (held for the block)
+    except OSError as error:
+        raise ValueError(f"cannot create --out {directory}: {error.strerror}") from None
+    with handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise ValueError(f"--out {directory} is in use by another campaign running now; "
+                             f"wait for it, or choose another --out") from None
+        yield
 
 
 def _as_range(seeds: Iterable[int]) -> range:
@@ -923,6 +986,7 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
     parsed = [parse_sweep(s) for s in sweeps]
     configs = configurations(names, sweeps=parsed, overrides=overrides, sim=sim,
                              controller=controller)
+    check_size(len(configs), seed_range)
     for config in configs:
         # Plans, plants and controller factories fail here (an infeasible a_max, a missing
         # MJCF, a user's factory that cannot be imported) rather than as a column of errors.
@@ -958,9 +1022,10 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             _remove_empty(directory)  # e.g. an unreachable scheduler: leave nothing behind
         raise
     text = stats.summary_table(result.summary)
-    write_text(directory / SUMMARY, json.dumps(result.summary, indent=1) + "\n")
+    summary_json = _summary_json(result.summary)
+    write_text(directory / SUMMARY, summary_json)
     if json_path:
-        write_text(json_path, json.dumps(result.summary, indent=1) + "\n")
+        write_text(json_path, summary_json)
     print(text)
     written = [directory / SUMMARY, directory / RESULTS]
     if record:
@@ -976,11 +1041,27 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
     print("wrote " + ", ".join(str(p) for p in written))
     if record:
         print(f"  (open the recording with: rerun {directory / RECORDING})")
+    # The numbers are written either way; an episode that raised or diverged is a failure of
+    # the configuration, not a statistic, so the exit code says so.
+    broken = sum(c["errors"] + c.get("diverged", 0) for c in result.summary["configs"])
+    if broken:
+        print(f"{PROG}: {broken} episode(s) raised or diverged (see errors and diverged "
+              f"above)", file=sys.stderr)
+        return 1
     return 0
+
+
+def _summary_json(summary: dict) -> str:
+    """JSON has no NaN or Infinity: such a value is written as null (listed in non_finite)."""
+    clean, replaced = json_ready(summary)
+    if replaced:
+        clean["non_finite"] = replaced
+    return json.dumps(clean, indent=1, allow_nan=False) + "\n"
 
 
 def _remove_empty(directory: Path) -> None:
     with contextlib.suppress(OSError):
         (directory / MANIFEST).unlink(missing_ok=True)
+        (directory / LOCK).unlink(missing_ok=True)
         (directory / RESULTS).rmdir()
         directory.rmdir()

@@ -144,7 +144,7 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--png", metavar="DIR", help="also write the trajectory and control panels "
                      "as a PNG in DIR (needs matplotlib: pip install -e '.[plot]')")
     run.add_argument("--strict", action="store_true", help="exit 1 if any solver failed "
-                     "(the fallback acted) during the episode")
+                     "(the fallback acted) or the norm bound was broken during the episode")
     run.add_argument("--twin", action="store_true", help="also run the analytic model on the "
                      "same wind and controller, and report the MuJoCo-minus-analytic difference")
 
@@ -342,8 +342,10 @@ def _cmd_run(args) -> int:
         print(f"{PROG}: the simulation diverged at t={where['time']:.3f} s (physics step "
               f"{where['physics_step']}): {where['reason']}", file=sys.stderr)
         return 1
-    if args.strict and data["solver_failures"]:
-        print(f"{PROG}: --strict: {data['solver_failures']} solver failures", file=sys.stderr)
+    if args.strict and (data["solver_failures"] or data["bound_violation_steps"]):
+        print(f"{PROG}: --strict: {data['solver_failures']} solver failures, "
+              f"{data['bound_violation_steps']} physics steps over the norm bound",
+              file=sys.stderr)
         return 1
     return 0
 
@@ -479,15 +481,18 @@ def _summary_text(result: Run, data: dict) -> str:
          f"solver failures {data['solver_failures']}"
          + (f"; paths {', '.join(f'{k} {v}' for k, v in data['solve_methods'].items() if v)}"
             if any(data["solve_methods"].values()) else "")),
-        ("model residual", f"max {data['model_residual']['max']:.3g}, "
-                           f"rms {data['model_residual']['rms']:.3g} (plant minus ZOH model, "
-                           f"per step)"),
+        ("model residual", "none: no hold completed before the divergence"
+         if data["model_residual"]["max"] is None else
+         f"max {data['model_residual']['max']:.3g}, rms {data['model_residual']['rms']:.3g} "
+         f"(plant minus ZOH model, per step)"),
     ]
     if data["wait_steps"]["max"]:
         rows.append(("actuator wait", f"median {data['wait_steps']['median']:g}, max "
                                       f"{data['wait_steps']['max']} physics steps (delay and "
                                       f"latency)"))
-    if twin:
+    if twin and twin["max_state_difference"] is None:
+        rows.append(("twin (MuJoCo - analytic)", "none: a diverged state differs from anything"))
+    elif twin:
         rows.append(("twin (MuJoCo - analytic)",
                      f"max {twin['max_state_difference']:.3g}, final "
                      f"{twin['final_state_difference']:.3g} (state difference norm)"))
@@ -508,7 +513,7 @@ def _comparison_table(runs: list[Run], reports: list[dict]) -> str:
         ("realised cost", lambda r: _number(r["realised_cost"], ".1f")),
         ("median solve [ms]", lambda r: _ms(r["solve_ms"]["median"]).removesuffix(" ms")),
         ("solver failures", lambda r: str(r["solver_failures"])),
-        ("model residual max", lambda r: f"{r['model_residual']['max']:.3g}"),
+        ("model residual max", lambda r: _number(r["model_residual"]["max"], ".3g")),
     ]
     header = [f"seed {runs[0].seed}"] + [r.scenario.name for r in runs]
     table = [header] + [[label] + [fn(r) for r in reports] for label, fn in rows]

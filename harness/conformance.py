@@ -13,7 +13,8 @@ import mujoco
 import numpy as np
 
 from controllers.task import Task
-from harness.plants.mujoco import MujocoPlant
+from harness.plants import Divergence
+from harness.plants.mujoco import INSTABILITY, MujocoPlant, last_warning
 
 # Centred differences have no truncation error on a linear map and O(eps^2) on a smooth one
 # (~1e-8 here); rounding is n steps x 2.2e-16 x |x| (~4) / (2 eps) = 4e-10 for 100 steps.
@@ -90,7 +91,7 @@ class Conformance:
 
     @property
     def error(self) -> float:
-        return max(point.error for point in self.points)
+        return max((point.error for point in self.points), default=0.0)
 
     @property
     def passed(self) -> bool:
@@ -101,10 +102,14 @@ def simulate_interval(plant: MujocoPlant, x: np.ndarray, u: np.ndarray) -> np.nd
     """x_{k+1} (4,) after one control interval of physics from x holding u, no wind kick
     (the plant's steady air, when it has one, blows)."""
     model, data, robot = plant.model, plant.data, plant.robot
-    mujoco.mj_resetData(model, data)
+    mujoco.mj_resetData(model, data)  # also clears MuJoCo's warning counts
     data.qpos[robot.qpos], data.qvel[robot.qvel] = x[:2], x[2:]
     data.ctrl[robot.actuators] = plant.mass * np.asarray(u)
     mujoco.mj_step(model, data, plant.steps_per_interval)
+    if data.warning.number[INSTABILITY].any():
+        # MuJoCo reset the state somewhere in the interval: what it holds now is not physics,
+        # and comparing it with the model would report the reset as a departure.
+        raise Divergence(np.empty((0, 4)), f"MuJoCo: {last_warning()}")
     return np.concatenate([data.qpos[robot.qpos], data.qvel[robot.qvel]])
 
 
@@ -214,14 +219,20 @@ def check_model(plant: MujocoPlant, task: Task, *, tolerance: float = DEFAULT_TO
     if not (isinstance(tolerance, (int, float)) and np.isfinite(tolerance) and tolerance > 0):
         raise ValueError(f"--tol must be a finite number > 0, got {tolerance!r}")
     A_model, B_model = task.discrete_model()
-    checked = []
+    checked, diverged = [], []
     for x, u in default_points(task) if points is None else points:
         x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
-        A_plant, B_plant = linearise_interval(plant, x, u)
-        checked.append(OperatingPoint(x=x, u=u, next_plant=simulate_interval(plant, x, u),
+        try:
+            A_plant, B_plant = linearise_interval(plant, x, u)
+            next_plant = simulate_interval(plant, x, u)
+        except Divergence as error:
+            diverged.append(f"the simulation diverged from x={_vector(x)}, u={_vector(u)}: "
+                            f"{error.reason}")
+            continue
+        checked.append(OperatingPoint(x=x, u=u, next_plant=next_plant,
                                       next_model=A_model @ x + B_model @ u, A_plant=A_plant,
                                       B_plant=B_plant, A_model=A_model, B_model=B_model))
-    return Conformance(points=tuple(checked), findings=tuple(survey(plant)),
+    return Conformance(points=tuple(checked), findings=tuple(diverged + survey(plant)),
                        tolerance=float(tolerance))
 
 

@@ -37,11 +37,14 @@ def summary(episode: Episode, task: Task) -> dict:
     """
     final = episode.physics_states[-1]
     norms = control_norms(episode)
+    diverged = episode.divergence
+    if diverged is not None:
+        # The step that blew up had a control too (a command of 1e200 is what blows it up).
+        norms = np.append(norms, np.hypot(*diverged.control))
     max_norm = float(norms.max()) if len(norms) else 0.0
     solve_ms = episode.solve_times[np.isfinite(episode.solve_times)] * 1e3
     residual = np.linalg.norm(episode.model_residual, axis=1)
     residual = residual[np.isfinite(residual)]
-    diverged = episode.divergence
     methods = [m for m in episode.solve_methods if m]
     return {
         "final_state": None if diverged else final.tolist(),
@@ -62,9 +65,10 @@ def summary(episode: Episode, task: Task) -> dict:
                           "other": sum(m not in SOLVE_METHODS for m in methods)},
         "act_ms": _stats(episode.act_times * 1e3),
         "solver_failures": int(episode.solver_failed.sum()),
-        "model_residual": {"max": float(residual.max()) if len(residual) else 0.0,
+        # Over the holds that completed; none completed (null) is not "exactly the model".
+        "model_residual": {"max": float(residual.max()) if len(residual) else None,
                            "rms": float(np.sqrt(np.mean(residual**2))) if len(residual)
-                           else 0.0},
+                           else None},
         "wait_steps": {"median": float(np.median(episode.wait_steps)),
                        "max": int(episode.wait_steps.max())},
         "steps": len(episode.times),
@@ -90,8 +94,10 @@ def report(run) -> dict:
     extra = {}
     if run.twin is not None:
         gap = np.linalg.norm(run.twin_difference, axis=1)
-        extra["twin"] = {"max_state_difference": float(gap.max()),
-                         "final_state_difference": float(gap[-1])}
+        # A blown-up state differs from anything: no difference is reported for it.
+        blown = run.episode.divergence is not None or run.twin.divergence is not None
+        extra["twin"] = {"max_state_difference": None if blown else float(gap.max()),
+                         "final_state_difference": None if blown else float(gap[-1])}
     return {
         "scenario": scenario.name,
         "sim": scenario.sim.plant,

@@ -53,12 +53,15 @@ class DivergenceInfo:
       physics_step: index of the last valid physics state.
       control_step: index of the controller call whose hold diverged.
       reason: what the plant saw (MuJoCo's own warning text, or a non-finite state).
+      control: (2,) the control at the actuator during the step that blew up (it is in no
+        physics-rate array, which end at the last valid state, yet the bound check needs it).
     """
 
     time: float
     physics_step: int
     control_step: int
     reason: str
+    control: tuple[float, float] = (0.0, 0.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -250,7 +253,8 @@ def run_episode(controller: Controller, plant: Plant, task: Task, weather: Weath
             physics_states[1 + begin:1 + last] = error.valid
             physics_controls[begin:last] = applied
             divergence = DivergenceInfo(time=last * h, physics_step=last, control_step=i,
-                                        reason=error.reason)
+                                        reason=error.reason,
+                                        control=(float(applied[0]), float(applied[1])))
             done = i + 1
             n_physics = last
             x = physics_states[last]

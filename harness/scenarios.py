@@ -24,6 +24,7 @@ INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
 BUILTIN_CONTROLLERS = ("open-loop", "tvlqr", "mpc")
 GUSTS = ("none", "force", "air")
 LATENCIES = ("none", "measured")
+MAX_CPU_FACTOR = 1e6
 # Air at 20 degC and sea level: what wind.gusts="air" blows through unless told otherwise.
 AIR_DENSITY = 1.204  # kg/m^3
 AIR_VISCOSITY = 1.81e-5  # Pa s
@@ -168,6 +169,10 @@ class TimingConfig:
             raise ValueError(f"timing.latency must be one of {', '.join(LATENCIES)}, "
                              f"got {self.latency!r}")
         _number("timing.cpu_factor", self.cpu_factor)
+        if self.cpu_factor > MAX_CPU_FACTOR:
+            raise ValueError(f"timing.cpu_factor must be <= {MAX_CPU_FACTOR:g} (a computer a "
+                             f"million times slower holds each control for hours), got "
+                             f"{self.cpu_factor!r}")
 
 
 @dataclass(frozen=True)
@@ -246,6 +251,26 @@ class Scenario:
         Raises:
           ValueError: the analytic plant asked for physics it does not have.
         """
+        idle = []  # keys set away from their default where nothing reads them
+        if self.wind.gusts == "none":
+            idle += [f"wind.{name}" for name in ("mean", "std", "tau")
+                     if getattr(self.wind, name) != getattr(WindConfig(), name)]
+        if self.wind.gusts != "air":
+            idle += [f"wind.{name}" for name in ("density", "viscosity")
+                     if getattr(self.wind, name) != getattr(WindConfig(), name)]
+        if self.timing.latency == "none" and self.timing.cpu_factor != 1.0:
+            idle.append("timing.cpu_factor")
+        if idle:
+            needs = "wind.gusts=force or air" if any(k.startswith("wind.") for k in idle) \
+                else "timing.latency=measured"
+            raise ValueError(f"{', '.join(idle)} would have no effect as configured (wind.gusts="
+                             f"{self.wind.gusts}, timing.latency={self.timing.latency}): "
+                             f"set {needs} too")
+        tau, h = self.sim.actuator_tau, self.sim.timestep
+        if 0 < tau < h:
+            raise ValueError(f"sim.actuator_tau={tau:g} is shorter than a physics step "
+                             f"(sim.timestep={h:g}): the lag is not resolved and RK4 is "
+                             f"unstable below ~0.36 timestep; use 0 (no lag) or >= {h:g}")
         if self.sim.plant == "analytic":
             wanted = self.sim.plant_physics()
             if self.wind.gusts == "air":

@@ -170,7 +170,7 @@ def _summarize_config(table: pa.Table, config, radius: float) -> dict:
     diverged = np.isfinite(_column(table, "diverged_time")) & ~failed
     final = _column(table, "final_position_error")
     n = table.num_rows
-    ok = final[~failed]
+    ok = final[~failed & ~diverged]
     successes = int(np.count_nonzero(ok <= radius))
     middle, p90 = median(ok), percentile(ok, 90)
     cost = median(_column(table, "realised_cost")[~failed])
@@ -187,7 +187,8 @@ def _summarize_config(table: pa.Table, config, radius: float) -> dict:
         "config_hash": config.config_hash, "n": int(n), "errors": int(failed.sum()),
         "diverged": int(diverged.sum()),
         "final_position_error": {**middle.to_dict("median"), **p90.to_dict("p90"),
-                                 "mean": float(ok.mean()) if len(ok) else None},
+                                 "mean": float(np.mean(_finite(ok))) if len(_finite(ok))
+                                 else None},
         "success_rate": {"radius": radius, **rate(successes, n).to_dict()},
         "realised_cost": cost.to_dict("median"),
         "max_control_norm": _max(max_norm),

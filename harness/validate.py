@@ -174,8 +174,21 @@ def _check(label: str, entry: dict[str, Any]) -> Check:
     seeds = entry["seeds"]
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise SuiteError(f"{label}: field 'seeds': expected an integer >= 1, got {seeds!r}")
-    if entry["statistic"] == "rate" and not isinstance(entry.get("radius"), (int, float)):
-        raise SuiteError(f"{label}: field 'radius': statistic 'rate' needs a radius in m")
+    if not str(entry["name"]).strip():
+        raise SuiteError(f"{label}: field 'name': a check needs a name (what it claims)")
+    radius = entry.get("radius")
+    if entry["statistic"] == "rate" and (isinstance(radius, bool)
+                                         or not isinstance(radius, (int, float))
+                                         or not math.isfinite(radius) or radius <= 0):
+        raise SuiteError(f"{label}: field 'radius': statistic 'rate' needs a radius in m > 0, "
+                         f"got {radius!r}")
+    if not isinstance(entry.get("hard", False), bool):
+        raise SuiteError(f"{label}: field 'hard': expected true or false, got "
+                         f"{entry['hard']!r}")
+    if entry["statistic"] == "paired" and entry.get("against") == entry.get("controller",
+                                                                            UNDER_TEST):
+        raise SuiteError(f"{label}: field 'against': a paired check compares two different "
+                         f"controllers, got {entry['against']!r} against itself")
     if entry["statistic"] == "paired" and not isinstance(entry.get("against"), str):
         raise SuiteError(f"{label}: field 'against': statistic 'paired' needs the controller "
                          f"to compare with")
@@ -195,6 +208,10 @@ def _check(label: str, entry: dict[str, Any]) -> Check:
     try:  # the overrides and controllers must resolve now, before any episode runs
         for controller in _controllers(check, DEFAULT_CONTROLLER):
             _configuration(check, controller)
+            if controller not in scenarios.BUILTIN_CONTROLLERS:
+                from harness.experiment import load_factory
+
+                load_factory(controller)  # a module that cannot be imported: bad input
     except ValueError as error:
         raise SuiteError(f"{label}: {error}") from None
     return check
@@ -270,10 +287,12 @@ def judge_interval(value: float | None, ci: tuple[float, float] | None, comparat
 
 
 def seeds_to_decide(n: int, value: float, ci: tuple[float, float], threshold: float) -> int | None:
-    """Seeds at which the interval would likely clear the threshold: its half-width shrinks
-    as 1 / sqrt(n), so it clears |value - threshold| at n (half-width / gap)^2."""
+    """Seeds at which the interval would likely clear the threshold: its reach toward the
+    threshold shrinks as 1 / sqrt(n), so it clears |value - threshold| at n (reach / gap)^2."""
     gap = abs(value - threshold)
-    half = (ci[1] - ci[0]) / 2
+    # The half of the interval that reaches across the threshold: bootstrap intervals of a
+    # skewed statistic are not symmetric.
+    half = ci[1] - value if threshold > value else value - ci[0]
     if gap == 0 or not math.isfinite(half):
         return None
     return max(n + 1, math.ceil(n * (half / gap) ** 2 * 1.1))
@@ -457,8 +476,10 @@ def table_text(report: Report) -> str:
         check = v.check
         if v.value is None:
             statistic = "-"
-        elif v.ci is None:
+        elif check.is_hard:
             statistic = f"worst {v.value:.4g}"
+        elif v.ci is None:
+            statistic = f"{check.statistic} {v.value:.4g} (no interval)"
         else:
             statistic = f"{check.statistic} {v.value:.3g} [{v.ci[0]:.3g}, {v.ci[1]:.3g}]"
         rows.append((check.name, statistic, f"{check.comparator} {check.threshold:g}",

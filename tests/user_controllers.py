@@ -236,3 +236,16 @@ class Aging:
 
 def make_aging():
     return Aging()
+
+
+class BlowUp(Brake):
+    """Commands 1e200 at t = 0.3 s: MuJoCo zeroes the control and warns (BADCTRL)."""
+
+    def act(self, t, x):
+        if abs(t - 0.3) < 1e-9:
+            return np.array([1e200, 0.0])
+        return super().act(t, x)
+
+
+def make_blow_up():
+    return BlowUp()

@@ -39,12 +39,17 @@ def _warning(message: str) -> None:
 
 _last_warning = ""
 mujoco.set_mju_user_warning(_warning)
+
+
+def last_warning() -> str:
+    """MuJoCo's last warning text (as the harness words it)."""
+    return _last_warning
 # The warnings that mean the state is no longer physics: MuJoCo resets (or zeroes the control).
 # MuJoCo checks qpos and qvel against its mjMAXVAL (1e10) and qacc and ctrl for non-finite
 # values itself, so these four cover what harness.plants.check_finite checks on the ideal model.
-_INSTABILITY = slice(int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADCTRL)
+INSTABILITY = slice(int(mujoco.mjtWarning.mjWARN_BADQPOS), int(mujoco.mjtWarning.mjWARN_BADCTRL)
                      + 1)
-assert _INSTABILITY.stop - _INSTABILITY.start == 4  # BADQPOS, BADQVEL, BADQACC, BADCTRL
+assert INSTABILITY.stop - INSTABILITY.start == 4  # BADQPOS, BADQVEL, BADQACC, BADCTRL
 
 
 def load_model(path: str | Path, *, timestep: float, integrator: str,
@@ -173,7 +178,7 @@ class MujocoPlant:
         self._robot_columns = np.concatenate([self._qpos_columns, self._qvel_columns])
         self._full_state = np.zeros((1, n_state))  # (nbatch, nstate), as rollout takes it
         self._warnings = self.data.warning.number  # a view: counts per mjtWarning
-        self._instability = self._warnings[_INSTABILITY]
+        self._instability = self._warnings[INSTABILITY]
         # Views into MuJoCo's own buffers (they live as long as self.data) for the one-step
         # path: the robot's qpos, qvel and ctrl entries where they are contiguous (they are in
         # the harness's model; otherwise that path is not taken), the body's force (x, y).
@@ -222,7 +227,7 @@ class MujocoPlant:
         kick_force = (self.mass / self.dt) * kick[2:4]
         force = kick_force if gust is None else kick_force + self.mass * gust
         ctrl = self.mass * u
-        self._warnings[_INSTABILITY] = 0  # per hold: MuJoCo's reset sets its count back to 1
+        self._warnings[INSTABILITY] = 0  # per hold: MuJoCo's reset sets its count back to 1
         if n_steps == 1 and air is None:  # one step of a gust
             data = self.data
             data.ctrl[self._ctrl_columns] = ctrl
@@ -230,7 +235,7 @@ class MujocoPlant:
             mujoco.mj_step(self.model, data)
             states = self._states[0, :1]
             mujoco.mj_getState(self.model, data, states[0], _STATE_SPEC)
-            if self._warnings[_INSTABILITY].any():
+            if self._warnings[INSTABILITY].any():
                 raise Divergence(np.empty((0, 4)), f"MuJoCo: {_last_warning}")
             self._phase = (self._phase + 1) % self.steps_per_interval
             return self._held(states)
@@ -241,12 +246,12 @@ class MujocoPlant:
             # once per call): mj_step itself, without rollout's per-call set-up.
             mujoco.mj_getState(self.model, self.data, self._full_state[0], _STATE_SPEC)
             states = self._stepped(ctrl, force, air, n_steps)
-        if self._warnings[_INSTABILITY].any():
+        if self._warnings[INSTABILITY].any():
             # MuJoCo warned and reset the state somewhere in the hold. Replay it a step at a
             # time to find where: what came before is still physics (divergence is rare, so
             # the replay costs nothing in a healthy run).
             mujoco.mj_setState(self.model, self.data, self._full_state[0], _STATE_SPEC)
-            self._warnings[_INSTABILITY] = 0
+            self._warnings[INSTABILITY] = 0
             states = self._stepped(ctrl, force, air, n_steps, stop_on_warning=True)
             raise Divergence(self._held(states[:-1]), f"MuJoCo: {_last_warning}")
         self._phase = (self._phase + n_steps) % self.steps_per_interval
@@ -284,7 +289,7 @@ class MujocoPlant:
                 wind[:2] = air[j]
             mujoco.mj_step(model, data)
             mujoco.mj_getState(model, data, states[j], _STATE_SPEC)
-            if stop_on_warning and self._warnings[_INSTABILITY].any():
+            if stop_on_warning and self._warnings[INSTABILITY].any():
                 return states[:j + 1]
         return states
 

@@ -107,6 +107,9 @@ class ClarabelSolver:
         self._solver = clarabel.DefaultSolver(sp.csc_matrix(np.triu(problem.H)),
                                               np.zeros(2 * N), A, b,
                                               [clarabel.SecondOrderConeT(3)] * N, settings)
+        # The compiled solve loads (or compiles) on its first call, ~0.2-0.3 s: here, once per
+        # task in the set-up, not inside the first control step's timing.
+        polish_from(problem, np.zeros(4), np.zeros(4), np.zeros(2 * N), np.zeros(N))
 
     def solve(self, x0: np.ndarray, goal: np.ndarray, *,
               warm: WarmStart | None = None) -> Solution:

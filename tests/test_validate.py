@@ -224,6 +224,9 @@ def test_a_suite_gives_each_controller_its_verdict_in_the_table_json_and_junit(
     (('seeds = 3', 'seeds = 0'), "field 'seeds': expected an integer >= 1"),
     (('statistic = "max"', 'statistic = "mode"'), "field 'statistic'"),
     (("[[check]]", "[[chek]]"), "unknown table"),
+    (('statistic = "median"', 'statistic = "rate"'), "field 'radius': statistic 'rate' needs"),
+    (("threshold = 2.0", "threshold = inf"), "field 'threshold': expected a finite number"),
+    (("seeds = 12", "seeds = 12\noverrides = [1]"), "field 'overrides': expected a list of"),
 ])
 def test_a_malformed_suite_is_one_line_naming_the_check_and_field_and_exit_2(
         tmp_path, capsys, edit, message):
@@ -241,3 +244,104 @@ def test_the_shipped_mpc_passes_the_default_suite(capsys):
     assert main(["validate", "--seeds", "20", "--quiet", "--json", "v.json"]) == 0
     data = json.loads(open("v.json").read())
     assert {c["verdict"] for c in data["checks"]} == {PASS}
+
+
+def test_a_value_exactly_at_the_radius_is_a_success():
+    """"rate" is the share with metric <= radius: 50 values exactly at the radius and 50
+    beyond it are a rate of 0.5 (Wilson's interval from scipy, as above)."""
+    values = np.where(np.arange(100) < 50, 1.0, 1.5)
+    table, config = synthetic(values)
+    verdict = judge(check("rate", ">=", 0.3, radius=1.0), table, config, range(100))
+    assert verdict.value == 0.5 and verdict.verdict == PASS
+
+
+def test_a_hard_median_check_fails_on_one_episode_and_lists_the_worst_first():
+    """hard = true makes any statistic judge every episode: a median far below the threshold
+    still FAILs on the two episodes beyond it, the larger one (the worse, for "<=") first."""
+    values = np.linspace(0.05, 0.3, 40)
+    values[[7, 23]] = [2.0, 5.0]
+    table, config = synthetic(values)
+    verdict = judge(check("median", "<=", 1.0, hard=True), table, config, range(40))
+    assert verdict.verdict == FAIL and verdict.value == 5.0
+    assert [w["seed"] for w in verdict.worst] == [23, 7]
+    assert "2 of 40 episodes" in verdict.reason and "worst 5, seed 23" in verdict.reason
+    assert judge(check("median", "<=", 1.0), table, config, range(40)).verdict == PASS
+    # For ">=" the small values are the bad ones.
+    low = judge(check("max", ">=", 0.05), *synthetic(-values), range(40))
+    assert low.verdict == FAIL and low.worst[0]["seed"] == 23
+
+
+def paired_tables(own_diverged=None, other_error=None):
+    """200 seeds of this controller (0.5 .. 1.5) and of open loop (5 .. 9), as in the paired
+    test above, with a diverged row in one or an error row in the other."""
+    n = 200
+    own, config = synthetic(np.linspace(0.5, 1.5, n), diverged=own_diverged)
+    (other,) = configurations(["mpc-wind"], sim="analytic", controller="open-loop")
+    b = pa.table({"config_hash": [other.config_hash] * n, "seed": list(range(n)),
+                  "error": other_error or [None] * n,
+                  "final_position_error": list(np.linspace(5, 9, n)),
+                  "diverged_time": pa.array([None] * n, type=pa.float64())})
+    return pa.concat_tables([own, b], promote_options="permissive"), config, other
+
+
+def test_a_paired_check_fails_on_a_broken_episode_of_either_controller():
+    paired = check("paired", "<=", -3.0, against="open-loop")
+    diverged = [None] * 200
+    diverged[5] = 1.5
+    table, config, other = paired_tables(own_diverged=diverged)
+    verdict = judge(paired, table, config, range(200), other)
+    assert verdict.verdict == FAIL and "seed 5, diverged at t=1.500 s" in verdict.reason
+    errors = [None] * 200
+    errors[8] = "ControllerError: boom"
+    table, config, other = paired_tables(other_error=errors)
+    verdict = judge(paired, table, config, range(200), other)
+    assert verdict.verdict == FAIL and "seed 8, open-loop: error: ControllerError" in verdict.reason
+
+
+def test_only_the_checks_seeds_are_judged():
+    """Rows of seeds 0 .. 30 on disk, a check of seeds 0 .. 29: seed 30 (an error row) is not
+    the check's, so the verdict is on 30 episodes and PASSes."""
+    values = np.full(31, 0.1)
+    errors = [None] * 30 + ["ControllerError: not mine"]
+    table, config = synthetic(values, errors=errors)
+    verdict = judge(check("max", "<=", 1.0), table, config, range(30))
+    assert verdict.verdict == PASS and verdict.n == 30
+
+
+def test_rows_without_the_metric_are_left_out_of_the_statistic():
+    """A metric that is null on some rows that neither raised nor diverged (a controller that
+    reports no solve time, say) is judged on the rows that have it: the median of those."""
+    values = np.arange(1, 101) / 100.0
+    values[::4] = np.nan
+    table, config = synthetic(values)
+    verdict = judge(check("median", "<=", 5.0), table, config, range(100))
+    finite = values[np.isfinite(values)]
+    assert verdict.n == len(finite) == 75
+    assert verdict.value == pytest.approx(np.median(finite), rel=1e-12)
+
+
+def test_only_an_inconclusive_verdict_has_a_seeds_hint():
+    values = np.arange(1, 201) / 100.0
+    table, config = synthetic(values)
+    median = float(np.median(values))
+    straddling = judge(check("median", "<=", median + 0.05), table, config, range(200))
+    assert straddling.verdict == INCONCLUSIVE and straddling.seeds_hint > 200
+    failed = judge(check("median", "<=", median - 0.5), table, config, range(200))
+    assert failed.verdict == FAIL and failed.seeds_hint is None
+
+
+def test_junit_counts_are_the_verdicts_counted():
+    """Two PASS, one FAIL, three INCONCLUSIVE verdicts: tests 6, failures 1, skipped 3, and
+    one <failure> and three <skipped> elements, counted here by hand."""
+    verdicts = [validate.Verdict(check(), "mpc", v, None, None, 0, f"reason {i}")
+                for i, v in enumerate([PASS, FAIL, INCONCLUSIVE, PASS, INCONCLUSIVE,
+                                       INCONCLUSIVE])]
+    suite = validate.Suite(name="s", path=validate.DEFAULT_SUITE, checks=())
+    report_ = validate.Report(suite=suite, controller="mpc", verdicts=tuple(verdicts),
+                              elapsed_s=1.0, episodes=0)
+    root = ElementTree.fromstring(validate.junit_xml(report_).split("?>", 1)[1])
+    assert (root.get("tests"), root.get("failures"), root.get("skipped")) == ("6", "1", "3")
+    cases = root.findall("testcase")
+    assert [c.find("failure") is not None for c in cases] == [False, True] + [False] * 4
+    assert [c.find("skipped") is not None for c in cases] == [False, False, True, False, True,
+                                                              True]

@@ -18,20 +18,20 @@ H = 0.001  # physics timestep of every plant here
 
 
 class SlowThenFast:
-    """The first call takes 30 ms of wall time, the others none; each returns its call count."""
+    """The first call takes 60 ms of wall time, the others none; each returns its call count."""
 
     def reset(self, task):
         self.calls = 0
 
     def act(self, t, x):
         if self.calls == 0:
-            time.sleep(0.03)
+            time.sleep(0.06)
         self.calls += 1
         return np.array([float(self.calls), 0.0])
 
 
 def test_measured_latency_never_lets_a_fast_call_overtake_a_slow_one(task):
-    """Calls every 10 physics steps; call 0 waits >= 30 steps, so call 1 (ready after ~1 step)
+    """Calls every 10 physics steps; call 0 waits >= 60 steps, so call 1 (ready after ~1 step)
     would arrive before it. The actuator takes them in order: arrival_i = max over j <= i of
     (10 j + ceil(act_j / h)), and each physics step holds the last control that arrived (zero
     before the first), written out as a loop over steps."""

@@ -318,6 +318,10 @@ def test_rows_without_the_metric_are_left_out_of_the_statistic():
     finite = values[np.isfinite(values)]
     assert verdict.n == len(finite) == 75
     assert verdict.value == pytest.approx(np.median(finite), rel=1e-12)
+    # A rate too: 52 of the 75 rows that have it are within 0.7 (a missing value is neither).
+    rate = judge(check("rate", ">=", 0.5, radius=0.7), table, config, range(100))
+    assert rate.n == 75 and rate.value == pytest.approx(52 / 75)
+    assert np.count_nonzero(finite <= 0.7) == 52
 
 
 def test_only_an_inconclusive_verdict_has_a_seeds_hint():

@@ -35,6 +35,7 @@ APPLICATION_ID = "freeflyer-harness"
 # draw about half a metre: 1 m per unit would hide the path under the arrows.
 CONTROL_ARROW = 0.25  # m per m/s^2
 WIND_ARROW = 0.1  # m per N
+AIR_ARROW = 0.2  # m per m/s: a 2.5 m/s breeze draws half a metre
 # Encoding an mpc-wind recording takes ~10 ms: a flush still busy after this long is stuck.
 FLUSH_TIMEOUT = 30.0  # s
 PACKAGES = ("freeflyer-harness", "mujoco", "numpy", "cvxpy", "clarabel", "rerun-sdk")
@@ -44,6 +45,7 @@ PLANNED = [150, 150, 150]
 HORIZON = [240, 120, 30]
 CONTROL = [220, 50, 50]
 WIND = [40, 160, 90]
+AIR = [90, 200, 230]
 LIMIT = [230, 230, 230]
 
 
@@ -110,6 +112,15 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
                                     vectors=WIND_ARROW * wind_force))
     recording.log(f"{root}/world/wind", rr.Arrows2D.from_fields(colors=WIND, radii=0.02),
                   static=True)
+    if episode.weather.air is not None:
+        # The air the robot meets at each controller call (the kicks above are zero in air).
+        calls = np.arange(len(episode.times)) * episode.replan_every
+        recording.send_columns(
+            f"{root}/world/air", indexes=[call_time, call_step],
+            columns=rr.Arrows2D.columns(origins=robot,
+                                        vectors=AIR_ARROW * episode.weather.air[calls]))
+        recording.log(f"{root}/world/air", rr.Arrows2D.from_fields(colors=AIR, radii=0.02),
+                      static=True)
     strips = _horizons(run)
     if strips is not None:
         if len({strip.shape for strip in strips}) == 1:

@@ -467,3 +467,24 @@ def test_distance_is_to_a_goal_other_than_the_origin(tmp_path):
     p = run.episode.physics_states[:, :2]
     np.testing.assert_allclose(np.ravel(values), np.hypot(p[:, 0] - 1, p[:, 1] + 2),
                                rtol=1e-14)
+
+
+def test_air_arrows_are_the_air_velocity_at_each_call_a_fifth_metre_per_unit(tmp_path):
+    """With wind.gusts=air the kicks are zero; the 2-D view draws the air the robot meets at
+    each call instead: 0.2 m per m/s, from the robot, the same numbers as the drawn weather
+    (independently: the OU draw for the run's seed, sampled at the calls' physics steps)."""
+    from harness.wind import draw_weather
+
+    scenario = scenarios.with_overrides(scenarios.get("mpc-air"), ["steps=5"])
+    run = run_scenario(scenario, seed=2)
+    path = write_recording(tmp_path / "air.rrd", [run])
+    batches, _ = read(path)
+    weather = draw_weather(scenario.wind, scenario.task.wind_covariance, 2, n_intervals=5,
+                           steps_per_interval=100, timestep=0.001)
+    times, vectors = series(batches["/world/air"], "Arrows2D:vectors")
+    np.testing.assert_allclose(times, seconds_ns(np.arange(5) * 0.1), rtol=0, atol=2)
+    np.testing.assert_allclose(np.array(vectors).reshape(-1, 2), 0.2 * weather.air[::100],
+                               rtol=FLOAT32, atol=FLOAT32)
+    _, origins = series(batches["/world/air"], "Arrows2D:origins")
+    np.testing.assert_allclose(np.array(origins).reshape(-1, 2), run.episode.states[:-1, :2],
+                               rtol=FLOAT32, atol=FLOAT32)

@@ -164,6 +164,20 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     return array
 
 
+def check_fits(plan: Plan, task: Task) -> None:
+    """Raise unless `plan` was made for this task's dt and K (a controller that follows a plan
+    checks this at reset)."""
+    if plan.dt != task.dt or len(plan.controls) != task.K + 1:
+        raise ValueError(f"plan made for dt={plan.dt}, K={len(plan.controls) - 1}"
+                         f" does not fit task dt={task.dt}, K={task.K}")
+
+
+def plan_step(plan: Plan, t: float) -> int:
+    """The index of the control interval time t falls in (past the plan's end when k > K)."""
+    # The guard keeps float time from landing just below a step boundary.
+    return int(np.floor(t / plan.dt + 1e-6))
+
+
 class OpenLoop:
     """Executes a Plan blind: u(t) = controls[k] for t in [k dt, (k+1) dt), zero after u_K.
 
@@ -178,13 +192,10 @@ class OpenLoop:
         self.plan = plan
 
     def reset(self, task: Task) -> None:
-        if self.plan.dt != task.dt or len(self.plan.controls) != task.K + 1:
-            raise ValueError(f"plan made for dt={self.plan.dt}, K={len(self.plan.controls) - 1}"
-                             f" does not fit task dt={task.dt}, K={task.K}")
+        check_fits(self.plan, task)
 
     def act(self, t: float, x: np.ndarray) -> np.ndarray:
-        # The half-step guard keeps float time from landing just below a step boundary.
-        k = int(np.floor(t / self.plan.dt + 1e-6))
+        k = plan_step(self.plan, t)
         if k < len(self.plan.controls):
             return self.plan.controls[k]
         return np.zeros(2)

@@ -20,7 +20,7 @@ import numpy as np
 import scipy.linalg
 
 from controllers.task import Task
-from controllers.trajectory import Plan
+from controllers.trajectory import Plan, check_fits, plan_step
 
 
 def tracking_gains(task: Task) -> tuple[np.ndarray, np.ndarray]:
@@ -58,16 +58,13 @@ class TVLQR:
         self.plan = plan
 
     def reset(self, task: Task) -> None:
-        if self.plan.dt != task.dt or len(self.plan.controls) != task.K + 1:
-            raise ValueError(f"plan made for dt={self.plan.dt}, K={len(self.plan.controls) - 1}"
-                             f" does not fit task dt={task.dt}, K={task.K}")
+        check_fits(self.plan, task)
         if getattr(self, "task", None) is not task:  # the recursion costs ~1 ms: keep it
             self.task = task
             self.gains, self.regulator = tracking_gains(task)
 
     def act(self, t: float, x: np.ndarray) -> np.ndarray:
-        # The guard keeps float time from landing just below a step boundary (as OpenLoop).
-        k = int(np.floor(t / self.plan.dt + 1e-6))
+        k = plan_step(self.plan, t)
         if k < len(self.plan.controls):
             u = self.plan.controls[k] - self.gains[k] @ (x - self.plan.states[k])
         else:

@@ -83,8 +83,11 @@ def ideal_twin(scenario: Scenario) -> Scenario:
     """The scenario on the ideal model: the analytic plant with none of the plant's physics.
 
     Raises:
-      ValueError: the wind is air, which the ideal model cannot blow.
+      ValueError: the scenario is not on MuJoCo, or the wind is air, which the ideal model
+        cannot blow.
     """
+    if scenario.sim.plant != "mujoco":
+        raise ValueError("--twin runs the analytic model beside MuJoCo; it needs --sim mujoco")
     if scenario.wind.gusts == "air":
         raise ValueError("--twin: the ideal model has no aerodynamics to blow wind.gusts=air "
                          "through; a twin run needs wind.gusts=none or force")
@@ -217,12 +220,10 @@ def run_seed(setup: Setup, seed: int, *, twin: bool = False) -> Run:
     controller from the same factory, the very same weather, timing and sensor noise.
     """
     scenario = setup.scenario
-    if twin and scenario.sim.plant != "mujoco":
-        raise ValueError("--twin runs the analytic model beside MuJoCo; it needs --sim mujoco")
+    ideal = ideal_twin(scenario) if twin else None  # refuses before the episode runs
     episode = _episode(scenario, setup.plant, setup.controller, seed)
     twin_episode = None
-    if twin:
-        ideal = ideal_twin(scenario)
+    if ideal is not None:
         twin_episode = _episode(ideal, build_plant(ideal), setup.make_controller(), seed)
     return Run(scenario=scenario, seed=seed, plan=setup.plan, episode=episode,
                twin=twin_episode, plan_error=setup.plan_error)
@@ -232,7 +233,4 @@ def run_scenario(scenario: Scenario, *, seed: int = 0, twin: bool = False) -> Ru
     """Plan, build the controller and plant, draw the weather for `seed`, run one episode."""
     if twin:
         ideal_twin(scenario)  # refuses before anything is built
-        if scenario.sim.plant != "mujoco":
-            raise ValueError("--twin runs the analytic model beside MuJoCo; it needs --sim "
-                             "mujoco")
     return run_seed(prepare(scenario), seed, twin=twin)

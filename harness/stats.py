@@ -115,7 +115,7 @@ def paired(a, b) -> dict:
 # A campaign's summary
 
 
-def _column(table: pa.Table, name: str) -> np.ndarray:
+def column(table: pa.Table, name: str) -> np.ndarray:
     """A numeric column as floats, null as NaN (absent: all NaN)."""
     if name not in table.column_names:
         return np.full(table.num_rows, np.nan)
@@ -126,7 +126,7 @@ def _by_seed(table: pa.Table, name: str, seeds: range) -> np.ndarray:
     """(len(seeds),) values of a column by seed, NaN where the seed has no row or value."""
     out = np.full(len(seeds), np.nan)
     index = np.asarray(table.column("seed").to_numpy()) - seeds.start
-    out[index] = _column(table, name)
+    out[index] = column(table, name)
     return out
 
 
@@ -167,20 +167,20 @@ def _summarize_config(table: pa.Table, config, radius: float) -> dict:
     failed = np.array([e is not None for e in error], dtype=bool)
     # A diverged episode has no final state (null errors): counted, never averaged away and
     # never a success.
-    diverged = np.isfinite(_column(table, "diverged_time")) & ~failed
-    final = _column(table, "final_position_error")
+    diverged = np.isfinite(column(table, "diverged_time")) & ~failed
+    final = column(table, "final_position_error")
     n = table.num_rows
     ok = final[~failed & ~diverged]
     successes = int(np.count_nonzero(ok <= radius))
     middle, p90 = median(ok), percentile(ok, 90)
-    cost = median(_column(table, "realised_cost")[~failed])
-    violations = _column(table, "bound_violation_steps")
-    solver = _column(table, "solver_failures")
+    cost = median(column(table, "realised_cost")[~failed])
+    violations = column(table, "bound_violation_steps")
+    solver = column(table, "solver_failures")
     solve = np.array([])
     if "step_solve_ms" in table.column_names and n:
         solve = _finite(pc.list_flatten(table.column("step_solve_ms")).to_numpy(
             zero_copy_only=False))
-    max_norm = _column(table, "max_control_norm")
+    max_norm = column(table, "max_control_norm")
     return {
         "config": config.label, "scenario": config.scenario.name,
         "overrides": list(config.overrides), "sweep": dict(config.sweep),
@@ -210,9 +210,9 @@ def worst_seeds(table: pa.Table, config, *, count: int = WORST) -> list[dict]:
     errors; each with the command that replays and records it."""
     seeds = table.column("seed").to_pylist()
     errors = table.column("error").to_pylist()
-    final = _column(table, "final_position_error")
-    violations = np.nan_to_num(_column(table, "bound_violation_steps"))
-    failures = np.nan_to_num(_column(table, "solver_failures"))
+    final = column(table, "final_position_error")
+    violations = np.nan_to_num(column(table, "bound_violation_steps"))
+    failures = np.nan_to_num(column(table, "solver_failures"))
     ranked = sorted(range(len(seeds)), key=lambda i: (
         errors[i] is None, violations[i] == 0, failures[i] == 0,
         -(final[i] if np.isfinite(final[i]) else math.inf), seeds[i]))

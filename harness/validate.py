@@ -305,13 +305,6 @@ def _rows(table: pa.Table, configuration: Configuration, seeds: range) -> pa.Tab
     return table.filter(mask).sort_by("seed")
 
 
-def _values(table: pa.Table, metric: str) -> np.ndarray:
-    if metric not in table.column_names:
-        return np.full(table.num_rows, np.nan)
-    return np.array([np.nan if v is None else v for v in table.column(metric).to_pylist()],
-                    dtype=float)
-
-
 def _broken(table: pa.Table) -> list[tuple[int, str]]:
     """(seed, why) of episodes that raised or diverged."""
     out = []
@@ -343,10 +336,10 @@ def judge(check: Check, table: pa.Table, configuration: Configuration, seeds: ra
         return Verdict(check, controller, FAIL, None, None, rows.num_rows,
                        f"{len(broken)} episode(s) raised or diverged (first: seed "
                        f"{broken[0][0]}, {broken[0][1]})", worst)
-    values = _values(rows, check.metric)
+    values = stats.column(rows, check.metric)
     seed_list = rows.column("seed").to_pylist()
     if check.statistic == "paired":
-        other = _values(_rows(table, against, seeds), check.metric)
+        other = stats.column(_rows(table, against, seeds), check.metric)
         values = values - other
     n = int(np.count_nonzero(np.isfinite(values)))
     if n == 0:

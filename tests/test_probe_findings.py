@@ -67,7 +67,10 @@ def test_no_hold_completed_means_no_residual_not_zero(capsys):
     (["run", "mpc-wind", "--set", "sim.actuator_tau=0.0002"],
      "sim.actuator_tau=0.0002 is shorter than a physics step"),
 ])
-def test_sizes_seeds_and_idle_keys_are_one_line_and_exit_2(capsys, argv, message):
+def test_sizes_seeds_and_idle_keys_are_one_line_and_exit_2(capsys, monkeypatch, argv,
+                                                            message):
+    # Refused before any executor starts (a Dask cluster would be reached first otherwise).
+    monkeypatch.setattr(campaign, "open_executor", lambda **_: pytest.fail("executor opened"))
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1, err

@@ -224,15 +224,12 @@ def _solve(H, H_inverse, q, a, U0, multipliers0, U, multipliers, rtol, max_steps
 
 
 @njit(cache=True)
-def _schur_solve(H, lam, U, index, m, r, L, W, S, y):
-    """Solve the Newton system [[M, E'], [E, 0]] d = r (M = H + diag(lambda), E's row j u_i'
-    at bound i = index[j]'s entries) in place, d in r[:n + m], by the Schur complement:
-    M = L L' (Cholesky), W = L^-1 E', y = L^-1 r_1; then (W W') d_lambda = W y - r_2 and
-    d_U = L'^-1 (y - W' d_lambda). ~3x fewer operations than LU of the whole matrix, E' being
-    two entries per column. False (r untouched) when M or W W' is not positive definite."""
-    n = H.shape[0]
+def _cholesky(A, shift, stride, L, n):
+    """Lower Cholesky factor of A[:n, :n] + diag(shift[j // stride]) (no shift for stride 0)
+    into L (which may be A itself: each entry is read before it is overwritten). False when
+    the matrix is not positive definite."""
     for j in range(n):
-        total = H[j, j] + lam[j // 2]
+        total = A[j, j] + (shift[j // stride] if stride else 0.0)
         for k in range(j):
             total -= L[j, k] * L[j, k]
         if total <= 0.0:
@@ -240,10 +237,23 @@ def _schur_solve(H, lam, U, index, m, r, L, W, S, y):
         diagonal = np.sqrt(total)
         L[j, j] = diagonal
         for i in range(j + 1, n):
-            total = H[i, j]
+            total = A[i, j]
             for k in range(j):
                 total -= L[i, k] * L[j, k]
             L[i, j] = total / diagonal
+    return True
+
+
+@njit(cache=True)
+def _schur_solve(H, lam, U, index, m, r, L, W, S, y):
+    """Solve the Newton system [[M, E'], [E, 0]] d = r (M = H + diag(lambda), E's row j u_i'
+    at bound i = index[j]'s entries) in place, d in r[:n + m], by the Schur complement:
+    M = L L' (Cholesky), W = L^-1 E', y = L^-1 r_1; then (W W') d_lambda = W y - r_2 and
+    d_U = L'^-1 (y - W' d_lambda). ~3x fewer operations than LU of the whole matrix, E' being
+    two entries per column. False (r untouched) when M or W W' is not positive definite."""
+    n = H.shape[0]
+    if not _cholesky(H, lam, 2, L, n):
+        return False
     for j in range(m):  # W[j] = L^-1 (u_i at entries 2i, 2i + 1), zero before entry 2i
         first = 2 * index[j]
         for k in range(first):
@@ -268,19 +278,8 @@ def _schur_solve(H, lam, U, index, m, r, L, W, S, y):
         for k in range(n):
             total += W[j, k] * y[k]
         r[n + j] = total
-    for j in range(m):  # Cholesky of S in place (lower)
-        total = S[j, j]
-        for k in range(j):
-            total -= S[j, k] * S[j, k]
-        if total <= 0.0:
-            return False
-        diagonal = np.sqrt(total)
-        S[j, j] = diagonal
-        for i in range(j + 1, m):
-            total = S[i, j]
-            for k in range(j):
-                total -= S[i, k] * S[j, k]
-            S[i, j] = total / diagonal
+    if not _cholesky(S, lam, 0, S, m):  # in place (lower)
+        return False
     for j in range(m):  # d_lambda: forward then back substitution with S's factor
         total = r[n + j]
         for k in range(j):

@@ -351,9 +351,9 @@ def flatten_metrics(data: dict) -> dict[str, float | None]:
     for key, value in data.items():
         if key not in ("config", "seed"):
             visit(key, value)
-    # Keys that are null in a healthy run and a dict in a bad one (`diverged`, `twin`) would
-    # otherwise give columns only to the bad rows, and the metric columns are fixed by the
-    # first row that reaches disk: the bad rows' columns would be dropped. Name them always.
+    # `diverged` is null in a healthy run and a dict in a diverged one: left alone it would give
+    # columns only to the diverged rows, and the metric columns are fixed by the first row that
+    # reaches disk, so they would be dropped. Its columns are named in every row.
     if out.pop("diverged", None) is None:
         for name in DIVERGED_COLUMNS:
             out.setdefault(name, None)

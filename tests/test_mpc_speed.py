@@ -10,7 +10,7 @@ import pytest
 from controllers.base import Prediction
 from controllers.mpc import MPC, condense
 from controllers.mpc import active_set as kernel
-from controllers.mpc.controller import MPCConfig
+from controllers.mpc.config import MPCConfig
 from harness.plants.mujoco import MujocoPlant
 from harness.scenarios import MODELS_DIR
 

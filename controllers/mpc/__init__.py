@@ -11,6 +11,7 @@ No goal constraint: the terminal weight P is the seed's Q_terminal = 5 I, or the
 discrete algebraic Riccati equation (terminal="dare"). Only u_0 is applied.
 
 Modules, one idea each:
+  config      MPCConfig, the options (below every module that reads them);
   condensed   the problem in the controls alone, 1/2 U'HU + q'U with ||u_t|| <= a_max;
   active_set  the certified solve: Newton on the KKT equations of an active set (polish);
   solvers     the ways of solving one step (Clarabel fast path, CVXPY reference);
@@ -20,7 +21,8 @@ Modules, one idea each:
 
 from controllers.mpc.active_set import polish
 from controllers.mpc.condensed import CondensedProblem, condense, terminal_weight
-from controllers.mpc.controller import BACKENDS, MPC, TERMINALS, MPCConfig
+from controllers.mpc.config import BACKENDS, TERMINALS, MPCConfig
+from controllers.mpc.controller import MPC
 from controllers.mpc.solvers import (
     ClarabelSolver,
     CvxpySolver,

@@ -8,15 +8,12 @@ the linear term q = F_x x_0 + F_g g changes per step.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 import scipy.linalg
 
+from controllers.mpc.config import MPCConfig
 from controllers.task import Task
-
-if TYPE_CHECKING:
-    from controllers.mpc.controller import MPCConfig
 
 
 def terminal_weight(task: Task, config: MPCConfig) -> np.ndarray:

@@ -5,7 +5,7 @@ program, warm-started from the previous step when that can be certified) and the
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Protocol
+from typing import Protocol
 
 import clarabel
 import cvxpy as cp
@@ -14,11 +14,9 @@ import scipy.sparse as sp
 
 from controllers.mpc.active_set import polish, polish_from
 from controllers.mpc.condensed import CondensedProblem, condense, terminal_weight
+from controllers.mpc.config import MPCConfig
 from controllers.task import Task
 from controllers.trajectory import weight_root
-
-if TYPE_CHECKING:
-    from controllers.mpc.controller import MPCConfig
 
 
 @dataclass(frozen=True, eq=False)

@@ -12,11 +12,12 @@ from controllers.base import Controller
 from controllers.mpc import MPC
 from controllers.trajectory import OpenLoop, Plan, TrajectoryError, plan_trajectory
 from controllers.tvlqr import TVLQR
+from harness.disturbance import seed_normals
 from harness.plants import Plant
-from harness.plants.analytic import AnalyticPlant, steps_per_interval
+from harness.plants.analytic import AnalyticPlant
 from harness.runner import ControllerError, Episode, Timing, run_episode
 from harness.scenarios import Scenario
-from harness.wind import draw_weather, stream
+from harness.wind import Normals, weather_from_normals
 
 # Controllers that execute or track the trajectory plan: without a feasible plan they cannot run.
 NEEDS_PLAN = ("open-loop", "tvlqr")
@@ -28,7 +29,8 @@ class Run:
 
     Attributes:
       scenario: the resolved config.
-      seed: the wind seed.
+      seed: the wind seed, or None when the disturbance came from no seed (a weather file
+        or a search's point).
       plan: the trajectory optimiser's plan for the task (the reference path in every view),
         or None when the task has no feasible plan and the controller does not need one.
       plan_error: why there is no plan (the optimiser's message), or None.
@@ -38,7 +40,7 @@ class Run:
     """
 
     scenario: Scenario
-    seed: int
+    seed: int | None
     plan: Plan | None
     episode: Episode
     twin: Episode | None = None
@@ -195,17 +197,14 @@ def prepare(scenario: Scenario) -> Setup:
                  make_controller=make_controller, controller=make_controller())
 
 
-def _episode(scenario: Scenario, plant: Plant, controller: Controller, seed: int) -> Episode:
+def _episode(scenario: Scenario, plant: Plant, controller: Controller,
+             normals: Normals) -> Episode:
     task = scenario.task
-    per_interval = steps_per_interval(task.dt, scenario.sim.timestep)
-    weather = draw_weather(scenario.wind, task.wind_covariance, seed,
-                           n_intervals=scenario.n_intervals, steps_per_interval=per_interval,
-                           timestep=scenario.sim.timestep)
-    replan_every = scenario.replan_every or per_interval
+    weather = weather_from_normals(scenario.wind, task.wind_covariance, normals,
+                                   timestep=scenario.sim.timestep)
     noise = None
     if scenario.sensor.noisy:
-        n_calls = scenario.n_intervals * (per_interval // replan_every)
-        noise = stream(seed, "sensor").standard_normal((n_calls, 4)) * scenario.sensor.noise_std
+        noise = normals.sensor * scenario.sensor.noise_std
     timing = Timing(delay_steps=scenario.timing.delay_steps,
                     measured_latency=scenario.timing.latency == "measured",
                     cpu_factor=scenario.timing.cpu_factor)
@@ -219,12 +218,20 @@ def run_seed(setup: Setup, seed: int, *, twin: bool = False) -> Run:
     With twin=True the ideal model runs beside the MuJoCo one: the analytic plant, a fresh
     controller from the same factory, the very same weather, timing and sensor noise.
     """
+    return run_normals(setup, seed_normals(setup.scenario, seed), seed=seed, twin=twin)
+
+
+def run_normals(setup: Setup, normals: Normals, *, seed: int | None = None,
+                twin: bool = False) -> Run:
+    """One episode of a prepared configuration on the disturbance `normals` (a point z of a
+    search, or a weather file's): the same episode as run_seed for the normals that seed
+    draws, bit for bit. `seed` only labels the run (None: the normals came from no seed)."""
     scenario = setup.scenario
     ideal = ideal_twin(scenario) if twin else None  # refuses before the episode runs
-    episode = _episode(scenario, setup.plant, setup.controller, seed)
+    episode = _episode(scenario, setup.plant, setup.controller, normals)
     twin_episode = None
     if ideal is not None:
-        twin_episode = _episode(ideal, build_plant(ideal), setup.make_controller(), seed)
+        twin_episode = _episode(ideal, build_plant(ideal), setup.make_controller(), normals)
     return Run(scenario=scenario, seed=seed, plan=setup.plan, episode=episode,
                twin=twin_episode, plan_error=setup.plan_error)
 

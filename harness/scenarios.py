@@ -7,6 +7,7 @@ dataclasses.replace, so configs pickle, compare and print, and nothing is global
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import typing
 from dataclasses import dataclass, field
@@ -415,6 +416,15 @@ _REGISTRY = {
     "mpc-noise": _mpc_noise,
     "mpc-heavy": _mpc_heavy,
 }
+
+
+def config_hash(scenario: Scenario) -> str:
+    """16 hex digits of everything that decides an episode (the description does not): rows,
+    resumes and weather files are keyed by it."""
+    config = scenario.to_dict()
+    config.pop("description", None)
+    text = json.dumps(config, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
 def names() -> list[str]:

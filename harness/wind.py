@@ -38,16 +38,27 @@ class GaussianWind:
 
     def __init__(self, covariance: np.ndarray, seed: int):
         covariance = np.asarray(covariance, dtype=float)
-        eigenvalues, eigenvectors = np.linalg.eigh(covariance)
-        # L @ L.T == covariance without Cholesky, which rejects the seed's singular Sigma.
-        self._root = eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
+        self._root = covariance_root(covariance)
         self.covariance = covariance
         self.seed = int(seed)
 
     def draws(self, n_intervals: int) -> np.ndarray:
         """w_0 .. w_{n-1}: (n_intervals, 4), the same array for the same seed and n."""
         rng = np.random.default_rng(self.seed)
-        return rng.standard_normal((n_intervals, self._root.shape[1])) @ self._root.T
+        return kicks_from_normals(rng.standard_normal((n_intervals, self._root.shape[1])),
+                                  self.covariance)
+
+
+def covariance_root(covariance: np.ndarray) -> np.ndarray:
+    """L with L @ L.T == covariance, by eigen-decomposition (Cholesky rejects the seed's
+    singular Sigma). A zero column of L is a normal that moves nothing."""
+    eigenvalues, eigenvectors = np.linalg.eigh(np.asarray(covariance, dtype=float))
+    return eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
+
+
+def kicks_from_normals(normals: np.ndarray, covariance: np.ndarray) -> np.ndarray:
+    """The kicks w_k = L z_k: (n_intervals, 4) from standard normals (n_intervals, 4)."""
+    return normals @ covariance_root(covariance).T
 
 
 def ornstein_uhlenbeck(rng: np.random.Generator, *, n_steps: int, timestep: float,
@@ -62,10 +73,18 @@ def ornstein_uhlenbeck(rng: np.random.Generator, *, n_steps: int, timestep: floa
     Returns:
       (n_steps, 2) the value held over each physics step.
     """
+    return ou_from_normals(rng.standard_normal((n_steps, 2)), timestep=timestep, mean=mean,
+                           std=std, tau=tau)
+
+
+def ou_from_normals(normals: np.ndarray, *, timestep: float, mean: np.ndarray,
+                    std: np.ndarray, tau: float) -> np.ndarray:
+    """ornstein_uhlenbeck's process from its standard normals (n_steps, 2): the first row is
+    the stationary start, each later row an innovation. Pure: `normals` is not changed."""
     mean = np.asarray(mean, dtype=float)
     std = np.asarray(std, dtype=float)
     phi = np.exp(-timestep / tau)
-    noise = rng.standard_normal((n_steps, 2))
+    noise = np.array(normals, dtype=float)
     noise[1:] *= np.sqrt(-np.expm1(-2 * timestep / tau))  # 1 - phi^2 without cancellation
     # The recursion is a first-order IIR filter: scipy.signal.lfilter runs it in C.
     deviation = lfilter([1.0], [1.0, -phi], noise, axis=0)
@@ -88,6 +107,56 @@ class Weather:
     air: np.ndarray | None = None
 
 
+@dataclass(frozen=True, eq=False)
+class Normals:
+    """Every standard normal one episode draws: the disturbance as data before it is weather.
+
+    A seed is one way to draw them (`draw_normals`); a search proposes them directly. The same
+    normals give the same Weather and sensor noise, bit for bit, whichever way they came.
+
+    Attributes:
+      kicks: (n_intervals, 4) the kicks' normals (w_k = L z_k, L the covariance root).
+      gusts: (n_physics, 2) the gust process's normals (first row: the stationary start), or
+        None without gusts.
+      sensor: (n_calls, 4) the sensor noise's normals (noise = std * z), or None.
+    """
+
+    kicks: np.ndarray
+    gusts: np.ndarray | None = None
+    sensor: np.ndarray | None = None
+
+
+def draw_normals(seed: int, *, n_intervals: int, n_physics: int | None = None,
+                 n_calls: int | None = None) -> Normals:
+    """The normals of `seed`: the kicks from default_rng(seed) as they always were, gusts and
+    sensor noise from their own child streams (None counts draw nothing)."""
+    kicks = np.random.default_rng(seed).standard_normal((n_intervals, 4))
+    gusts = None if n_physics is None else stream(seed, "gusts").standard_normal((n_physics, 2))
+    sensor = None if n_calls is None else stream(seed, "sensor").standard_normal((n_calls, 4))
+    return Normals(kicks=kicks, gusts=gusts, sensor=sensor)
+
+
+def weather_from_normals(wind, covariance: np.ndarray, normals: Normals, *,
+                         timestep: float) -> Weather:
+    """The weather those normals make (pure).
+
+    Args:
+      wind: a harness.scenarios.WindConfig (gusts, mean, std, tau).
+      covariance: (4, 4) the kicks' covariance (task.wind_covariance).
+    """
+    kicks = kicks_from_normals(normals.kicks, covariance)
+    if wind.gusts == "none":
+        return Weather(kicks=kicks)
+    if normals.gusts is None:
+        raise ValueError(f"wind.gusts={wind.gusts} needs the gusts' normals")
+    values = ou_from_normals(normals.gusts, timestep=timestep, mean=wind.mean, std=wind.std,
+                             tau=wind.tau)
+    values.flags.writeable = False
+    if wind.gusts == "force":
+        return Weather(kicks=kicks, gust=values)
+    return Weather(kicks=kicks, air=values)
+
+
 def draw_weather(wind, covariance: np.ndarray, seed: int, *, n_intervals: int,
                  steps_per_interval: int, timestep: float) -> Weather:
     """The weather of one episode.
@@ -97,12 +166,6 @@ def draw_weather(wind, covariance: np.ndarray, seed: int, *, n_intervals: int,
       covariance: (4, 4) the kicks' covariance (task.wind_covariance).
       seed: the run's seed; the kicks and the gusts come from their own streams of it.
     """
-    kicks = GaussianWind(covariance, seed).draws(n_intervals)
-    if wind.gusts == "none":
-        return Weather(kicks=kicks)
-    values = ornstein_uhlenbeck(stream(seed, "gusts"), n_steps=n_intervals * steps_per_interval,
-                                timestep=timestep, mean=wind.mean, std=wind.std, tau=wind.tau)
-    values.flags.writeable = False
-    if wind.gusts == "force":
-        return Weather(kicks=kicks, gust=values)
-    return Weather(kicks=kicks, air=values)
+    n_physics = None if wind.gusts == "none" else n_intervals * steps_per_interval
+    normals = draw_normals(seed, n_intervals=n_intervals, n_physics=n_physics)
+    return weather_from_normals(wind, covariance, normals, timestep=timestep)

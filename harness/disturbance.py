@@ -1,0 +1,262 @@
+"""The disturbance as a vector: every random number an episode draws is a coordinate of one
+standard-normal z, and a weather file is how a z travels (search writes it, `run --weather`
+replays it, bit for bit).
+
+seed -> Normals -> Weather (harness.wind) is pure; a search proposes z directly. `Layout` says
+where each normal sits in z and which coordinates move nothing (the kicks' zero-variance
+position rows, a gust axis or a sensor component of zero std): those are named and left out of
+||z||, so ||z|| of the most likely failure is the reliability index beta.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from harness.files import write_bytes
+from harness.plants.analytic import steps_per_interval
+from harness.scenarios import Scenario, config_hash
+from harness.wind import Normals, covariance_root, draw_normals
+
+WEATHER_FORMAT = 1
+# What decides the weather a z makes (and its shapes): a file found for one of these values
+# replays as another wind under any other, so replaying across them is refused.
+WEATHER_KEYS = ("steps", "task.K", "task.dt", "task.wind_covariance", "sim.timestep", "wind.gusts",
+                "wind.mean", "wind.std", "wind.tau", "sensor.noise_std", "replan_every")
+
+
+class WeatherError(ValueError):
+    """A weather file that cannot be read or does not fit the scenario: one line, naming it."""
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where each normal of one episode sits in z, and which ones move something.
+
+    Attributes:
+      n_intervals: kicks rows; n_physics: gust rows (None: no gusts); n_calls: sensor rows
+        (None: no sensor noise).
+      kick_active: (4,) the kicks' columns with non-zero variance (the seed's: vx, vy).
+      gust_active: (2,) the gust axes with std > 0; sensor_active: (4,) components with std > 0.
+    """
+
+    n_intervals: int
+    n_physics: int | None
+    n_calls: int | None
+    kick_active: tuple[bool, ...]
+    gust_active: tuple[bool, ...] = (False, False)
+    sensor_active: tuple[bool, ...] = (False, False, False, False)
+
+    def blocks(self) -> list[tuple[str, tuple[int, int], tuple[bool, ...]]]:
+        out = [("kicks", (self.n_intervals, 4), self.kick_active)]
+        if self.n_physics is not None:
+            out.append(("gusts", (self.n_physics, 2), self.gust_active))
+        if self.n_calls is not None:
+            out.append(("sensor", (self.n_calls, 4), self.sensor_active))
+        return out
+
+    @property
+    def size(self) -> int:
+        return sum(rows * cols for _, (rows, cols), _ in self.blocks())
+
+    @property
+    def active(self) -> np.ndarray:
+        """(size,) True where a coordinate of z moves the episode."""
+        return np.concatenate([np.broadcast_to(np.array(mask), shape).ravel()
+                               for _, shape, mask in self.blocks()])
+
+    @property
+    def n_active(self) -> int:
+        return int(self.active.sum())
+
+    def flatten(self, normals: Normals) -> np.ndarray:
+        """z (size,): the blocks' normals row-major, kicks then gusts then sensor."""
+        parts = []
+        for name, shape, _ in self.blocks():
+            block = getattr(normals, name)
+            if block is None or block.shape != shape:
+                raise ValueError(f"normals.{name} must be {shape}, got "
+                                 f"{None if block is None else block.shape}")
+            parts.append(np.asarray(block, dtype=float).ravel())
+        return np.concatenate(parts)
+
+    def unflatten(self, z: np.ndarray) -> Normals:
+        z = np.asarray(z, dtype=float)
+        if z.shape != (self.size,):
+            raise ValueError(f"z must have {self.size} coordinates, got shape {z.shape}")
+        blocks, start = {}, 0
+        for name, (rows, cols), _ in self.blocks():
+            blocks[name] = z[start:start + rows * cols].reshape(rows, cols)
+            start += rows * cols
+        return Normals(**blocks)
+
+    def norm(self, z: np.ndarray) -> float:
+        """||z|| over the coordinates that move something."""
+        return float(np.linalg.norm(np.asarray(z)[self.active]))
+
+    def inert(self) -> list[str]:
+        """What moves nothing, in words (left out of ||z||)."""
+        names = {"kicks": ("px", "py", "vx", "vy"), "gusts": ("x", "y"),
+                 "sensor": ("px", "py", "vx", "vy")}
+        return [f"{name} {label}" for name, _, mask in self.blocks()
+                for label, on in zip(names[name], mask, strict=True) if not on]
+
+
+def layout(scenario: Scenario) -> Layout:
+    """The layout of one episode of `scenario`."""
+    task = scenario.task
+    per_interval = steps_per_interval(task.dt, scenario.sim.timestep)
+    n = scenario.n_intervals
+    root = covariance_root(task.wind_covariance)
+    # Column j of the root multiplies normal j: a zero column is a normal that moves nothing.
+    kick_active = tuple(bool(v) for v in np.abs(root).max(axis=0) > 0)
+    n_physics = None if scenario.wind.gusts == "none" else n * per_interval
+    gust_active = tuple(s > 0 for s in scenario.wind.std)
+    n_calls = None
+    if scenario.sensor.noisy:
+        n_calls = n * (per_interval // (scenario.replan_every or per_interval))
+    return Layout(n_intervals=n, n_physics=n_physics, n_calls=n_calls, kick_active=kick_active,
+                  gust_active=gust_active,
+                  sensor_active=tuple(s > 0 for s in scenario.sensor.noise_std))
+
+
+def seed_normals(scenario: Scenario, seed: int) -> Normals:
+    """The normals `seed` draws for one episode of `scenario` (what a seeded run uses)."""
+    shape = layout(scenario)
+    return draw_normals(seed, n_intervals=shape.n_intervals, n_physics=shape.n_physics,
+                        n_calls=shape.n_calls)
+
+
+# ---------------------------------------------------------------------------------------------
+# Weather files
+
+
+def _weather_config(config: dict) -> dict:
+    """The keys of a resolved config (Scenario.to_dict) that decide the weather."""
+    out = {}
+    for key in WEATHER_KEYS:
+        head, _, leaf = key.rpartition(".")
+        section = config.get(head, {}) if head else config
+        out[key] = section.get(leaf)
+    return out
+
+
+@dataclass(frozen=True, eq=False)
+class WeatherFile:
+    """A weather file's contents.
+
+    Attributes:
+      normals: the episode's standard normals (what replays).
+      scenario: the scenario name it was made for; config: its resolved config (to_dict).
+      config_hash: of that config; source: "seed N", "falsify", ...; beta: ||z|| (active).
+    """
+
+    normals: Normals
+    scenario: str
+    config: dict
+    config_hash: str
+    source: str
+    beta: float
+
+
+def weather_bytes(scenario: Scenario, normals: Normals, *, source: str) -> bytes:
+    """The .npz bytes of a weather file for `scenario` (normals and the drawn arrays)."""
+    from harness.wind import weather_from_normals
+
+    shape = layout(scenario)
+    z = shape.flatten(normals)
+    weather = weather_from_normals(scenario.wind, scenario.task.wind_covariance, normals,
+                                   timestep=scenario.sim.timestep)
+    arrays = {"kicks_normals": normals.kicks, "kicks": weather.kicks}
+    if normals.gusts is not None:
+        arrays["gusts_normals"] = normals.gusts
+        arrays["gust" if weather.gust is not None else "air"] = (
+            weather.gust if weather.gust is not None else weather.air)
+    if normals.sensor is not None:
+        arrays["sensor_normals"] = normals.sensor
+        arrays["sensor_noise"] = normals.sensor * np.asarray(scenario.sensor.noise_std)
+    meta = {"format": WEATHER_FORMAT, "scenario": scenario.name, "config": scenario.to_dict(),
+            "config_hash": config_hash(scenario), "source": source, "beta": shape.norm(z),
+            "inert": shape.inert()}
+    buffer = io.BytesIO()
+    np.savez(buffer, meta=np.array(json.dumps(meta)), **arrays)
+    return buffer.getvalue()
+
+
+def write_weather(path: str | Path, scenario: Scenario, normals: Normals, *, source: str,
+                  label: str | None = None) -> Path:
+    """Write a weather file whole (harness.files: renamed into place when complete)."""
+    return write_bytes(path, weather_bytes(scenario, normals, source=source), label=label)
+
+
+def read_weather(path: str | Path) -> WeatherFile:
+    """Read a weather file.
+
+    Raises:
+      WeatherError: missing, not a weather file, or malformed; the message names the file.
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {name: np.array(data[name]) for name in data.files}
+    except FileNotFoundError:
+        raise WeatherError(f"--weather {path}: no such file") from None
+    except (OSError, ValueError, EOFError) as error:
+        raise WeatherError(f"--weather {path}: not a weather file (.npz written by falsify or "
+                           f"run): {' '.join(str(error).split())}") from None
+    try:
+        meta = json.loads(str(arrays.pop("meta")))
+        if meta["format"] != WEATHER_FORMAT:
+            raise WeatherError(f"--weather {path}: format {meta['format']!r}, this harness "
+                               f"reads {WEATHER_FORMAT}")
+        normals = Normals(kicks=_finite(path, arrays, "kicks_normals"),
+                          gusts=_finite(path, arrays, "gusts_normals", optional=True),
+                          sensor=_finite(path, arrays, "sensor_normals", optional=True))
+        return WeatherFile(normals=normals, scenario=str(meta["scenario"]),
+                           config=dict(meta["config"]), config_hash=str(meta["config_hash"]),
+                           source=str(meta["source"]), beta=float(meta["beta"]))
+    except (KeyError, TypeError, json.JSONDecodeError) as error:
+        raise WeatherError(f"--weather {path}: not a weather file (missing or malformed "
+                           f"{error})") from None
+
+
+def _finite(path: Path, arrays: dict, name: str, *, optional: bool = False):
+    if name not in arrays:
+        if optional:
+            return None
+        raise WeatherError(f"--weather {path}: no {name!r} array")
+    array = arrays[name]
+    if array.dtype.kind != "f" or array.ndim != 2 or not np.all(np.isfinite(array)):
+        raise WeatherError(f"--weather {path}: {name} must be a 2-D array of finite floats, got "
+                           f"{array.dtype} {array.shape}")
+    return array.astype(float)
+
+
+def fit_weather(found: WeatherFile, scenario: Scenario, *, path: str | Path) -> Normals:
+    """The file's normals for `scenario`, or WeatherError when they do not fit it: another
+    weather-deciding key (steps, dt, gusts, ...) or other shapes. Controller, MPC options and
+    requirements may differ: the same wind, flown another way."""
+    # Through JSON, as the file stores it: tuples and lists compare as one.
+    mine = _weather_config(json.loads(json.dumps(scenario.to_dict())))
+    theirs = _weather_config(found.config)
+    for key in WEATHER_KEYS:
+        if mine[key] != theirs[key]:
+            raise WeatherError(f"--weather {path} was made for {key}={_text(theirs[key])}, the "
+                               f"scenario has {key}={_text(mine[key])}; the same normals would "
+                               f"be another wind: replay it with --set {key}="
+                               f"{_text(theirs[key])}")
+    shape = layout(scenario)
+    try:
+        shape.flatten(found.normals)
+    except ValueError as error:
+        raise WeatherError(f"--weather {path} does not fit {scenario.name}: {error}") from None
+    return found.normals
+
+
+def _text(value) -> str:
+    return json.dumps(value, separators=(",", ":"))
+

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from controllers.task import Task
+from harness import requirements
 from harness.runner import Episode
 
 # A control counts as over the bound beyond this relative margin: solvers return points on the
@@ -110,4 +111,5 @@ def report(run) -> dict:
                   "error": run.plan_error}),
         **summary(run.episode, scenario.task),
         **extra,
+        **({"requirements": requirements.report(run)} if scenario.requirements else {}),
     }

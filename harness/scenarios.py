@@ -222,6 +222,8 @@ class Scenario:
       steps: control intervals to run; None means K + 1, the length of the plan.
       replan_every: physics steps between controller calls; None means once per dt. The
         controller still plans on the dt model; the harness holds its control in between.
+      requirements: (name, STL formula) pairs judged on every episode (harness.requirements;
+        `--require`), in order; none by default.
     """
 
     name: str
@@ -235,6 +237,7 @@ class Scenario:
     sensor: SensorConfig = field(default_factory=SensorConfig)
     steps: int | None = None
     replan_every: int | None = None
+    requirements: tuple[tuple[str, str], ...] = ()
 
     def __post_init__(self):
         if self.controller not in BUILTIN_CONTROLLERS and ":" not in self.controller:
@@ -245,6 +248,15 @@ class Scenario:
             if value is not None and (isinstance(value, bool) or not isinstance(value, int)
                                       or value < 1):
                 raise ValueError(f"{name} must be an integer >= 1 or null, got {value!r}")
+        pairs = tuple(tuple(pair) for pair in self.requirements)
+        if not all(len(p) == 2 and all(isinstance(v, str) for v in p) for p in pairs):
+            raise ValueError(f"requirements must be (name, formula) pairs of text, got "
+                             f"{self.requirements!r}")
+        names = [name for name, _ in pairs]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(f"requirement {repeated[0]!r} is given twice; give each name once")
+        object.__setattr__(self, "requirements", pairs)
 
     def check(self) -> Scenario:
         """Checks across sections (done once all overrides are in, not per key).
@@ -279,6 +291,10 @@ class Scenario:
             if wanted:
                 raise ValueError(f"sim.plant=analytic is the ideal planning model and cannot do "
                                  f"{', '.join(wanted)}; use sim.plant=mujoco")
+        if self.requirements:  # parsed and checked against this episode's length and rate
+            from harness.requirements import compile_all
+
+            compile_all(self)
         return self
 
     @property
@@ -289,6 +305,11 @@ class Scenario:
         out = {}
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if f.name == "requirements":
+                # Only when there are some: every config without any keeps its hash.
+                if value:
+                    out[f.name] = [list(pair) for pair in value]
+                continue
             if isinstance(value, Task):
                 value = value.to_dict()
             elif dataclasses.is_dataclass(value):
@@ -427,6 +448,21 @@ def config_hash(scenario: Scenario) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+def with_requirements(scenario: Scenario, specs: list[str]) -> Scenario:
+    """Add `--require` specs (NAME=FORMULA, or a shipped NAME) to the scenario, checked.
+
+    Raises:
+      ValueError: a malformed spec or formula, or a name given twice (one line naming it).
+    """
+    if not specs:
+        return scenario
+    from harness.requirements import parse_require
+
+    pairs = [parse_require(text, scenario) for text in specs]
+    return dataclasses.replace(scenario,
+                               requirements=(*scenario.requirements, *pairs)).check()
+
+
 def names() -> list[str]:
     return list(_REGISTRY)
 
@@ -443,7 +479,7 @@ def settable_keys(scenario: Scenario) -> list[str]:
     keys = []
     for f in dataclasses.fields(scenario):
         value = getattr(scenario, f.name)
-        if f.name in ("name", "description"):
+        if f.name in ("name", "description", "requirements"):  # --require sets the last
             continue
         if dataclasses.is_dataclass(value):
             keys += [f"{f.name}.{g.name}" for g in dataclasses.fields(value)]

@@ -15,7 +15,13 @@ from harness.disturbance import (
 )
 from harness.experiment import prepare, run_normals, run_seed
 from harness.metrics import report
-from harness.wind import GaussianWind, draw_weather, ornstein_uhlenbeck, stream, weather_from_normals
+from harness.wind import (
+    GaussianWind,
+    draw_weather,
+    ornstein_uhlenbeck,
+    stream,
+    weather_from_normals,
+)
 
 
 def untimed(data: dict) -> dict:

@@ -1,0 +1,265 @@
+"""The `falsify` and `estimate` commands: check everything, search, write and print.
+
+Bad input (an unknown metric or requirement, a budget < 1, an unwritable --out) raises before
+any episode runs; the CLI turns it into one line and exit code 2. `falsify` exits 1 when it
+found a failure (and its weather file replays through `run` failing the same way), 0 when it
+found none within the budget; `estimate` exits 0.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from harness import scenarios
+from harness.disturbance import fit_weather, layout, read_weather, write_weather
+from harness.files import check_writable, json_ready, make_directory, write_text
+from harness.search.failure import Failure, parse_fails
+from harness.search.points import Evaluator
+
+PROG = "python -m harness"
+SEARCH_DIR = Path("recordings") / "search"
+WEATHER = "weather.npz"
+RECORDING = "failure.rrd"
+
+
+def _configuration(name, overrides, sim, controller, requires):
+    """The scenario as `run` resolves it, with its requirements, as a campaign Configuration
+    (the executors' workers cache a Setup per configuration)."""
+    from harness.campaign import Configuration, resolve
+
+    scenario = scenarios.with_requirements(resolve(name, overrides, sim=sim,
+                                                   controller=controller), list(requires))
+    return Configuration(label=name, scenario=scenario, overrides=tuple(overrides), sweep=(),
+                         config_hash=scenarios.config_hash(scenario))
+
+
+def _replay_words(name, overrides, sim, controller, requires) -> list[str]:
+    words = [*PROG.split(), "run", name]
+    if sim:
+        words += ["--sim", sim]
+    if controller:
+        words += ["--controller", controller]
+    for assignment in overrides:
+        words += ["--set", assignment]
+    for spec in requires:
+        words += ["--require", spec]
+    return words
+
+
+def _prepared(configuration, failure: Failure, budget: int, workers: int | None):
+    from controllers.trajectory import TrajectoryError
+    from harness.experiment import prepare
+
+    if isinstance(budget, bool) or not isinstance(budget, int) or budget < 1:
+        raise ValueError(f"--budget must be an integer >= 1 (episodes), got {budget!r}")
+    if workers is not None and workers < 1:
+        raise ValueError(f"--workers must be >= 1, got {workers}")
+    for text in _warnings(configuration.scenario):
+        print(f"{PROG}: warning: {text}", file=sys.stderr)
+    try:
+        prepare(configuration.scenario)  # an infeasible plan or a bad MJCF: now, in one line
+    except TrajectoryError as error:
+        raise ValueError(f"{configuration.label}: {error}") from None
+
+
+def _warnings(scenario) -> list[str]:
+    from harness.requirements import compile_all
+
+    return [c.warning for c in compile_all(scenario) if c.warning]
+
+
+def _directory(out: str | None, kind: str, name: str) -> Path:
+    if out is not None and not out.strip():
+        raise ValueError("--out: an empty path names no directory")
+    directory = Path(out) if out else SEARCH_DIR / f"{kind}-{name}"
+    return make_directory(directory, label="--out", parents=True)
+
+
+def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller=None,
+                    requires=(), budget: int = 1000, seed: int = 0, workers=None, dask=None,
+                    out=None, json_path=None, record: bool = True, quiet: bool = False) -> int:
+    """`python -m harness falsify`."""
+    from harness.campaign import open_executor
+    from harness.search.falsify import falsify
+
+    configuration = _configuration(name, overrides, sim, controller, requires)
+    scenario = configuration.scenario
+    failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
+    _prepared(configuration, failure, budget, workers)
+    directory = _directory(out, "falsify", name)
+    weather_path = check_writable(directory / WEATHER, label="the weather file")
+    recording_path = check_writable(directory / RECORDING, label="the recording") if record \
+        else None
+    if json_path:
+        check_writable(json_path, label="--json")
+    shape = layout(scenario)
+    if not quiet:
+        print(f"falsify {name}: {fails!r} on {scenario.sim.plant} ({scenario.controller}), "
+              f"{shape.n_active} of {shape.size} normals move the episode"
+              + (f" ({', '.join(shape.inert())} do not)" if shape.inert() else ""),
+              file=sys.stderr)
+    started = time.perf_counter()
+    with open_executor(workers=workers, dask=dask) as executor:
+        evaluator = Evaluator(configuration, failure, executor, budget=budget)
+        found = falsify(evaluator, seed=seed)
+    elapsed = time.perf_counter() - started
+    replay_words = _replay_words(name, overrides, sim, controller, requires)
+    data = {"scenario": name, "fails": fails, "found": False, "beta": None,
+            "first_order_probability": None, "metric": None, "episodes": found.episodes,
+            "method": found.method, "weather": None, "replay": None, "elapsed_s": elapsed}
+    lines = [f"falsify {name}: {fails}"]
+    code = 0
+    if found.found:
+        normals = shape.unflatten(evaluator.space.embed(found.y)[0])
+        write_weather(weather_path, scenario, normals,
+                      source=f"falsify {fails!r}, beta {found.beta:.6g}")
+        replayed, value = _replay(scenario, failure, weather_path, recording_path)
+        replay = shlex.join([*replay_words, "--weather", str(weather_path)])
+        if replayed:
+            code = 1
+            data.update(found=True, beta=found.beta,
+                        first_order_probability=found.first_order_probability,
+                        metric={failure.metric: value}, weather=str(weather_path),
+                        replay=replay)
+            lines += [
+                f"  FOUND: the most likely failing weather is beta = {found.beta:.4g} standard "
+                f"deviations from the nominal one (||z|| over the normals that move it)",
+                f"  {failure.metric} = {_number(value)} on that episode (replayed from the "
+                f"weather file: it fails the same way)",
+                f"  first-order probability Phi(-beta) = {found.first_order_probability:.3g} "
+                f"(FORM's approximation, which can be far off: `estimate` measures it)",
+            ]
+        else:
+            lines.append(f"  a failing point was found (beta {found.beta:.4g}) but its weather "
+                         f"file did not fail again through run ({failure.metric} = "
+                         f"{_number(value)}): not reported as a failure; is the controller "
+                         f"deterministic?")
+    else:
+        lines.append(f"  none found within {budget} episodes: {found.searched}")
+    lines.append(f"  {found.episodes} episodes ({found.iterations} gradient iterations) in "
+                 f"{elapsed:.1f} s; {found.method}")
+    if data["found"]:
+        written = [str(weather_path)] + ([str(recording_path)] if recording_path else [])
+        lines += [f"  wrote {', '.join(written)}", f"  replay: {data['replay']}"]
+    if json_path:
+        write_text(json_path, _json_text(data), label="--json")
+        lines.append(f"  wrote {json_path}")
+    print("\n".join(lines))
+    return code
+
+
+def _replay(scenario, failure: Failure, weather_path: Path, recording_path: Path | None):
+    """Replay the weather file as `run --weather` does (a fresh Setup, the file read back):
+    (fails the same way, the metric's value); and record that episode."""
+    from harness.campaign import flatten_metrics
+    from harness.experiment import prepare, run_normals
+    from harness.metrics import report
+
+    normals = fit_weather(read_weather(weather_path), scenario, path=weather_path)
+    run = run_normals(prepare(scenario), normals)
+    values = flatten_metrics(report(run))
+    diverged = run.episode.divergence is not None
+    value = values.get(failure.column)
+    if recording_path is not None:
+        from harness.record import write_recording
+
+        write_recording(recording_path, [run])
+    return failure.fails(failure.margin(value, diverged=diverged)), value
+
+
+def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controller=None,
+                     requires=(), budget: int = 10_000, method: str = "subset", seed: int = 0,
+                     level_size: int | None = None, workers=None, dask=None, out=None,
+                     json_path=None, quiet: bool = False) -> int:
+    """`python -m harness estimate`."""
+    from harness.campaign import open_executor
+    from harness.search.estimate import METHODS, estimate
+
+    if method not in METHODS:
+        raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
+    configuration = _configuration(name, overrides, sim, controller, requires)
+    scenario = configuration.scenario
+    failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
+    _prepared(configuration, failure, budget, workers)
+    if level_size is not None and not (isinstance(level_size, int) and 2 <= level_size
+                                       <= budget):
+        raise ValueError(f"--level-size must be an integer from 2 to --budget ({budget}), got "
+                         f"{level_size!r}")
+    directory = _directory(out, "estimate", name)
+    parts = PartFiles(directory / "results.parquet")
+    if json_path:
+        check_writable(json_path, label="--json")
+    shape = layout(scenario)
+    if not quiet:
+        print(f"estimate {name}: P({fails}) on {scenario.sim.plant} ({scenario.controller}) by "
+              f"{method}, {budget} episodes at most, {shape.n_active} normals",
+              file=sys.stderr)
+    started = time.perf_counter()
+    with open_executor(workers=workers, dask=dask) as executor:
+        evaluator = Evaluator(configuration, failure, executor, budget=budget,
+                              on_rows=parts.write)
+        found = estimate(evaluator, method=method, seed=seed, level_size=level_size)
+    elapsed = time.perf_counter() - started
+    data = {"scenario": name, "fails": fails, "probability": found.probability,
+            "ci": list(found.ci), "cov": found.cov, "episodes": found.episodes,
+            "failures_seen": found.failures_seen, "method": found.method,
+            "reached": found.reached, "elapsed_s": elapsed}
+    if found.reached:
+        head = (f"  P = {found.probability:.3g}, 95 % interval [{found.ci[0]:.3g}, "
+                f"{found.ci[1]:.3g}]" + ("" if found.cov is None else
+                                          f", coefficient of variation {found.cov:.2f}"))
+    else:
+        head = (f"  P < {found.probability:.3g}: the budget's {len(found.levels) or 'all'} "
+                f"levels did not reach the failure domain (raise --budget)")
+    lines = [f"estimate {name}: P({fails})", head,
+             f"  {found.episodes} episodes, {found.failures_seen} failed, {elapsed:.1f} s; "
+             f"{found.method}", f"  wrote {parts.directory}"]
+    if json_path:
+        write_text(json_path, _json_text(data), label="--json")
+        lines.append(f"  wrote {json_path}")
+    print("\n".join(lines))
+    return 0
+
+
+class PartFiles:
+    """The episodes of a search as a Parquet dataset (one part file per batch, each written
+    whole and renamed into place), readable as a campaign's is."""
+
+    def __init__(self, directory: Path):
+        self.directory = make_directory(directory, label="--out", parents=True)
+        self.next = len(list(self.directory.glob("part-*.parquet")))
+        self.schema = None
+
+    def write(self, rows: list[dict]) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        from harness.files import atomic_path
+
+        if not rows:
+            return
+        if self.schema is None:
+            fields = [pa.field("point", pa.int64()), pa.field("failed", pa.bool_())]
+            fields += [pa.field(k, pa.float64()) for k in rows[0]
+                       if k not in ("point", "failed")]
+            self.schema = pa.schema(fields)
+        table = pa.Table.from_pylist(rows, schema=self.schema)
+        with atomic_path(self.directory / f"part-{self.next:05d}.parquet") as tmp:
+            pq.write_table(table, tmp)
+        self.next += 1
+
+
+def _number(value) -> str:
+    return "null" if value is None else f"{value:.6g}"
+
+
+def _json_text(data: dict) -> str:
+    clean, replaced = json_ready(data)
+    if replaced:
+        clean["non_finite"] = replaced
+    return json.dumps(clean, indent=1, allow_nan=False) + "\n"
+

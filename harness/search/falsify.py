@@ -1,0 +1,208 @@
+"""The most likely failure: the failing z of least norm (the design point), found by the
+improved Hasofer-Lind-Rackwitz-Fiessler iteration (Zhang and Der Kiureghian 1995) with
+finite-difference gradients of the margin, then refined along its ray to the failure boundary.
+
+beta = ||z*|| is the reliability index: the most likely failure's distance from the nominal
+weather in standard deviations. Phi(-beta) is the first-order (FORM) probability, an
+approximation that can be far off: for the open-loop disk every direction of a whole circle is
+a most likely failure and the true probability is ~12x Phi(-beta) (see `estimate`).
+
+Gradients are differences of whole episodes on the scenario's own plant (MuJoCo or the ideal
+model), one batch per iteration run in parallel by the campaign executors. Normals at physics
+rate (gusts) are searched in per-interval blocks: a gust innovation's effect on the state is a
+smooth kernel over ~tau, so the steps of one 0.1 s interval push nearly alike, and 51 x 2
+block directions take the gradient's place of 5 100 x 2 coordinates.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.stats import norm as normal
+
+from harness.search.points import BudgetExhausted, Evaluator
+
+STEP = 1e-4  # finite-difference step in standard deviations (episodes are deterministic)
+TOLERANCE = 1e-3  # relative change of the point at which the iteration has converged
+BOUNDARY_RTOL = 1e-4  # the reported beta is within this relative distance of the boundary
+
+
+@dataclass(frozen=True, eq=False)
+class Falsification:
+    """What a search found.
+
+    Attributes:
+      found: a failing point was found (and is `y`).
+      beta: ||y|| of the failing point (None when none found).
+      y: (n_active,) the failing point in the coordinates that move something, or None.
+      margin: g at y (< 0, or <= 0 for <= and >=).
+      episodes: episodes spent; iterations: gradient iterations.
+      method: what searched; searched: what was searched, in words (for "none found").
+      history: (episodes, ||y||, g) after each iteration.
+    """
+
+    found: bool
+    beta: float | None
+    y: np.ndarray | None
+    margin: float | None
+    episodes: int
+    iterations: int
+    method: str
+    searched: str
+    history: tuple = field(default_factory=tuple)
+
+    @property
+    def first_order_probability(self) -> float | None:
+        return None if self.beta is None else float(normal.sf(self.beta))
+
+
+def search_basis(evaluator: Evaluator) -> sp.csr_matrix:
+    """(n_active, m) orthonormal columns: the directions searched. Kicks and sensor noise one
+    coordinate each; gusts one block per control interval and axis (see the module doc)."""
+    shape = evaluator.space.layout
+    active = shape.active
+    index = np.full(shape.size, -1)
+    index[active] = np.arange(int(active.sum()))
+    rows, cols, values = [], [], []
+    column, start = 0, 0
+    per_interval = None
+    if shape.n_physics is not None:
+        per_interval = shape.n_physics // shape.n_intervals
+    for name, (n_rows, n_cols), _ in shape.blocks():
+        ids = index[start:start + n_rows * n_cols].reshape(n_rows, n_cols)
+        start += n_rows * n_cols
+        group = per_interval if name == "gusts" else 1
+        for axis in range(n_cols):
+            for first in range(0, n_rows, group):
+                members = ids[first:first + group, axis]
+                members = members[members >= 0]
+                if len(members) == 0:
+                    continue
+                rows += members.tolist()
+                cols += [column] * len(members)
+                values += [1.0 / math.sqrt(len(members))] * len(members)
+                column += 1
+    return sp.csr_matrix((values, (rows, cols)), shape=(int(active.sum()), column))
+
+
+def falsify(evaluator: Evaluator, *, seed: int = 0) -> Falsification:
+    """Search for the failing point of least norm within the evaluator's budget."""
+    basis = search_basis(evaluator)
+    m = basis.shape[1]
+    failure = evaluator.failure
+    best: list = [None, None]  # (norm, y) of the least-norm failing point seen
+
+    def evaluate(U: np.ndarray) -> np.ndarray:
+        Y = np.asarray((basis @ np.atleast_2d(U).T).T)
+        g = evaluator.margins(Y)
+        for y, value in zip(Y, g, strict=True):
+            if failure.fails(value) and (best[0] is None or np.linalg.norm(y) < best[0]):
+                best[0], best[1] = float(np.linalg.norm(y)), (y.copy(), float(value))
+        return g
+
+    method = (f"iHL-RF (FORM design point) with finite-difference gradients over {m} "
+              f"directions, refined on the boundary")
+    searched = ""
+    history = []
+    iterations = 0
+    try:
+        g_nominal = float(evaluate(np.zeros(m))[0])
+        if failure.fails(g_nominal):
+            return _result(best, evaluator, iterations, method, "the nominal weather fails",
+                           history)
+        scale = abs(g_nominal)
+        rng = np.random.default_rng(seed)
+        # A start off the nominal point: a margin that is a norm of something zero at nominal
+        # (the open loop's final position) has no gradient there.
+        u = rng.standard_normal(m)
+        u /= np.linalg.norm(u)
+        g = float(evaluate(u)[0])
+        while True:
+            if evaluator.left < m + 2:
+                searched = "the budget ran out before the search converged"
+                break
+            gradient = (evaluate(u + STEP * np.eye(m)) - g) / STEP
+            iterations += 1
+            size = float(np.linalg.norm(gradient))
+            if size == 0.0 or not math.isfinite(size):
+                searched = (f"the margin does not move along any of the {m} directions "
+                            f"searched (at ||z|| = {np.linalg.norm(u):.3g})")
+                break
+            target = ((gradient @ u - g) / size**2) * gradient
+            u_new, g_new = _line_search(evaluate, u, g, target, gradient)
+            history.append((evaluator.episodes, float(np.linalg.norm(u_new)), g_new))
+            settled = np.linalg.norm(u_new - u) <= TOLERANCE * max(1.0, np.linalg.norm(u_new))
+            u, g = u_new, g_new
+            near = abs(g) <= max(TOLERANCE * scale, 1e-9)
+            if settled and near:
+                break
+        if iterations and not searched.startswith("the margin does not move"):
+            # The iterate sits on (or next to) the boundary: the first failing radius along its
+            # ray is the design point's distance.
+            _boundary(evaluate, u, g, failure)
+    except BudgetExhausted:
+        searched = searched or "the budget ran out"
+    if best[0] is None and not searched:
+        searched = "the search converged on a boundary it could not cross"
+    return _result(best, evaluator, iterations, method, searched, history)
+
+
+def _line_search(evaluate, u, g, target, gradient):
+    """iHL-RF: a step toward the HL-RF point that decreases the merit ||u||^2 / 2 + c |g|,
+    halved at most twice (each trial one episode)."""
+    c = 2.0 * max(np.linalg.norm(u), 1.0) / max(np.linalg.norm(gradient), 1e-300)
+    merit = 0.5 * u @ u + c * abs(g)
+    step = target - u
+    for fraction in (1.0, 0.5, 0.25):
+        trial = u + fraction * step
+        g_trial = float(evaluate(trial)[0])
+        if 0.5 * trial @ trial + c * abs(g_trial) < merit or fraction == 0.25:
+            return trial, g_trial
+    raise AssertionError("unreachable")
+
+
+def _boundary(evaluate, u, g, failure) -> None:
+    """Bisect along the ray of u to the first failing radius (to BOUNDARY_RTOL); the failing
+    ends are kept by `evaluate` as the least-norm failing point."""
+    direction = u / np.linalg.norm(u)
+    radius = float(np.linalg.norm(u))
+    inside, outside = (None, radius) if failure.fails(g) else (radius, None)
+    factor = 1.01
+    for _ in range(7):  # bracket: 1 %, 2 %, 4 % ... 64 % out (or in) until the side changes
+        if inside is None:
+            trial = outside / factor
+            if failure.fails(float(evaluate(trial * direction)[0])):
+                outside = trial
+            else:
+                inside = trial
+        elif outside is None:
+            trial = inside * factor
+            if failure.fails(float(evaluate(trial * direction)[0])):
+                outside = trial
+            else:
+                inside = trial
+        else:
+            break
+        factor = factor**2
+    if inside is None or outside is None:
+        return
+    while outside - inside > BOUNDARY_RTOL * outside:
+        middle = 0.5 * (inside + outside)
+        if failure.fails(float(evaluate(middle * direction)[0])):
+            outside = middle
+        else:
+            inside = middle
+
+
+def _result(best, evaluator, iterations, method, searched, history) -> Falsification:
+    if best[0] is None:
+        return Falsification(found=False, beta=None, y=None, margin=None,
+                             episodes=evaluator.episodes, iterations=iterations, method=method,
+                             searched=searched, history=tuple(history))
+    y, margin = best[1]
+    return Falsification(found=True, beta=best[0], y=y, margin=margin,
+                         episodes=evaluator.episodes, iterations=iterations, method=method,
+                         searched=searched, history=tuple(history))

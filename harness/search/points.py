@@ -1,0 +1,131 @@
+"""Episodes at proposed points z: a search's batches, run by the campaign executors.
+
+A search never simulates: it hands batches of z (in the coordinates that move something) to
+`Evaluator`, which splits them into chunks for the executor's workers (process pool or Dask,
+the campaign's own), counts the episodes against the budget, keeps the rows, and returns the
+margins g in order. A worker keeps one Setup per configuration, as campaign workers do.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness.disturbance import Layout, layout
+from harness.search.failure import Failure
+
+MAX_CHUNK = 25  # points per chunk: as a campaign's seeds, small enough to balance the load
+
+
+class BudgetExhausted(Exception):
+    """The next batch would run more episodes than the budget allows."""
+
+
+@dataclass(frozen=True)
+class Space:
+    """The search's coordinates: y (n_active,) in the coordinates of z that move something
+    (the others stay 0), z = embed(y); ||y|| is the reliability index's norm."""
+
+    layout: Layout
+
+    @property
+    def size(self) -> int:
+        return self.layout.n_active
+
+    def embed(self, Y: np.ndarray) -> np.ndarray:
+        """(k, layout.size) z of each row of Y (k, size)."""
+        Y = np.atleast_2d(Y)
+        Z = np.zeros((len(Y), self.layout.size))
+        Z[:, self.layout.active] = Y
+        return Z
+
+
+def space(scenario) -> Space:
+    return Space(layout(scenario))
+
+
+def evaluate_chunk(configuration, failure: Failure, Z: np.ndarray, first: int) -> list[dict]:
+    """The rows of episodes at the points Z (k, size) of one configuration: what a worker runs.
+
+    Each row: `point` (its index in the search), `margin` (g), `failed`, `norm` (||z||), the
+    wall time, and the scalar metrics of the run JSON (campaign columns, req_NAME for
+    requirements).
+
+    Raises:
+      FailureError: the episode does not report the failure's metric.
+      ControllerError: the controller raised.
+    """
+    from harness.campaign import _limit_blas, _setup, flatten_metrics
+    from harness.experiment import run_normals
+    from harness.metrics import report
+
+    _limit_blas()
+    setup = _setup(configuration)
+    shape = layout(configuration.scenario)
+    rows = []
+    for offset, z in enumerate(Z):
+        started = time.perf_counter()
+        run = run_normals(setup, shape.unflatten(z))
+        data = report(run)
+        values = flatten_metrics(data)
+        for name, found in data.get("requirements", {}).items():
+            values[f"req_{name}"] = found["robustness"]
+        diverged = run.episode.divergence is not None
+        g = failure.margin(values.get(failure.column), diverged=diverged)
+        rows.append({"point": first + offset, "margin": g, "failed": failure.fails(g),
+                     "norm": shape.norm(z), "wall_s": time.perf_counter() - started,
+                     **values})
+    return rows
+
+
+class Evaluator:
+    """Margins of batches of points, run in parallel on an executor, within a budget.
+
+    Args:
+      configuration: a harness.campaign.Configuration (its scenario is what runs).
+      failure: what fails.
+      executor: a harness.campaign.CampaignExecutor.
+      budget: episodes at most.
+      on_rows: called with each batch's rows (in point order), e.g. to write them.
+    """
+
+    def __init__(self, configuration, failure: Failure, executor, *, budget: int,
+                 on_rows: Callable[[list[dict]], None] | None = None):
+        self.configuration = configuration
+        self.failure = failure
+        self.executor = executor
+        self.budget = int(budget)
+        self.space = space(configuration.scenario)
+        self.on_rows = on_rows
+        self.episodes = 0
+
+    @property
+    def left(self) -> int:
+        return self.budget - self.episodes
+
+    def margins(self, Y: np.ndarray) -> np.ndarray:
+        """g at each row of Y (k, space.size), in order.
+
+        Raises:
+          BudgetExhausted: running them would exceed the budget (nothing runs).
+        """
+        Y = np.atleast_2d(np.asarray(Y, dtype=float))
+        if self.episodes + len(Y) > self.budget:
+            raise BudgetExhausted
+        Z = self.space.embed(Y)
+        size = max(1, min(MAX_CHUNK, math.ceil(len(Z) / (2 * self.executor.workers))))
+        futures = [self.executor.submit(evaluate_chunk, self.configuration, self.failure,
+                                        Z[i:i + size], self.episodes + i)
+                   for i in range(0, len(Z), size)]
+        rows = [row for future in futures for row in future.result()]
+        self.episodes += len(rows)
+        if self.on_rows is not None:
+            self.on_rows(rows)
+        return np.array([row["margin"] for row in rows])
+
+    def margin(self, y: np.ndarray) -> float:
+        return float(self.margins(np.asarray(y)[None])[0])

@@ -27,6 +27,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 import rerun.chunk as rrc
 
+from harness import requirements
 from harness.experiment import Run
 from harness.files import OutputError, write_bytes
 
@@ -47,6 +48,7 @@ CONTROL = [220, 50, 50]
 WIND = [40, 160, 90]
 AIR = [90, 200, 230]
 LIMIT = [230, 230, 230]
+REQUIREMENT = [200, 60, 200]
 
 
 @functools.cache  # reading package metadata costs ~7 ms, a third of a recording
@@ -172,6 +174,8 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
                            columns=rr.Scalars.columns(scalars=distance))
     recording.log(f"{root}/error/distance_to_goal", rr.SeriesLines(names="distance to goal [m]"),
                   static=True)
+    if run.scenario.requirements:
+        _log_requirements(recording, run, root, sim_time)
     residual = np.linalg.norm(episode.model_residual, axis=1)
     recording.send_columns(f"{root}/residual/model", indexes=[call_time, call_step],
                            columns=rr.Scalars.columns(scalars=residual))
@@ -196,6 +200,49 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
             columns=rr.Scalars.columns(scalars=episode.solve_times[solved] * 1e3))
         recording.log(f"{root}/solve/time_ms", rr.SeriesLines(names="solve time [ms]"),
                       static=True)
+
+
+def _log_requirements(recording: rr.RecordingStream, run: Run, root: str,
+                      sim_time: rr.TimeColumn) -> None:
+    """Each requirement's robustness over time (the formula evaluated from each t: where it
+    crosses zero is when it breaks), the margin of an `always`/`eventually` body at each t, and
+    what can be drawn in the 2-D view: goal balls (`dist <= r`) and walls (`px`/`py` against a
+    number)."""
+    episode, task = run.episode, run.scenario.task
+    if episode.divergence is not None:
+        return  # no robustness for a blown-up state (the JSON says null)
+    values = requirements.signals(episode, task, mass=run.scenario.sim.mass)
+    low, high = episode.physics_states[:, :2].min(axis=0), episode.physics_states[:, :2].max(
+        axis=0)
+    span = max(float(np.max(high - low)), 1.0)
+    for compiled in requirements.compile_all(run.scenario):
+        series = {"robustness": requirements.evaluate(compiled, values)}
+        if isinstance(compiled.root, requirements.Temporal):
+            series["margin"] = requirements.evaluate(
+                requirements.Compiled(compiled.name, compiled.formula, compiled.root.arg,
+                                      compiled.timestep, 0), values)
+        for what, trace in series.items():
+            # Windows cut at the end are +-inf there: drawn as a gap, not as a spike.
+            trace = np.where(np.isfinite(trace), trace, np.nan)
+            path = f"{root}/requirements/{compiled.name}/{what}"
+            recording.send_columns(path, indexes=[sim_time],
+                                   columns=rr.Scalars.columns(scalars=trace))
+            label = (f"{compiled.name}: robustness of {compiled.formula}" if what == "robustness"
+                     else f"{compiled.name}: margin of the body at t")
+            recording.log(path, rr.SeriesLines(names=label), static=True)
+        for i, (kind, value) in enumerate(requirements.drawable(compiled.root)):
+            path = f"{root}/world/requirements/{compiled.name}/{i}"
+            if kind == "ball":
+                circle = task.x_goal[:2] + value * np.column_stack(
+                    [np.cos(np.linspace(0, 2 * np.pi, 97)), np.sin(np.linspace(0, 2 * np.pi, 97))])
+                recording.log(path, rr.LineStrips2D([circle], colors=REQUIREMENT, radii=0.015),
+                              static=True)
+            else:
+                ends = np.array([low - span, high + span])
+                line = ([[value, ends[0, 1]], [value, ends[1, 1]]] if kind == "px"
+                        else [[ends[0, 0], value], [ends[1, 0], value]])
+                recording.log(path, rr.LineStrips2D([line], colors=REQUIREMENT, radii=0.02,
+                                                    labels=f"{compiled.name}"), static=True)
 
 
 def _horizons(run: Run) -> list[np.ndarray] | None:
@@ -245,7 +292,9 @@ def _run_views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bo
             rrb.TimeSeriesView(name="one-step model residual (and twin difference)",
                                origin=f"{base}/residual"),
             rrb.TimeSeriesView(name="controller call and solve time [ms]",
-                               origin=f"{base}/solve")]
+                               origin=f"{base}/solve")] + (
+        [rrb.TimeSeriesView(name="requirements: robustness over time (< 0: broken)",
+                            origin=f"{base}/requirements")] if run.scenario.requirements else [])
 
 
 def blueprint(runs: list[Run], prefixes: list[str]) -> rrb.Blueprint:

@@ -427,6 +427,25 @@ def _until(left: np.ndarray, right: np.ndarray, lo: int, hi: int, first: int,
     return out
 
 
+def drawable(node) -> list[tuple[str, float]]:
+    """What a 2-D view can draw of a formula: ("ball", r) for `dist <= r` (or `<`), ("px", c)
+    and ("py", c) for a position against a number (a wall)."""
+    if isinstance(node, Compare):
+        sides = (node.left, node.right)
+        names = [s.name for s in sides if isinstance(s, Signal)]
+        numbers = [s.value for s in sides if isinstance(s, Const)]
+        if len(names) == 1 and len(numbers) == 1:
+            if names[0] == "dist" and node.op in ("<", "<=") and isinstance(node.left, Signal):
+                return [("ball", numbers[0])]
+            if names[0] in ("px", "py"):
+                return [(names[0], numbers[0])]
+        return []
+    children = (node.args if isinstance(node, Logic) else (node.arg,)
+                if isinstance(node, Temporal) else (node.left, node.right)
+                if isinstance(node, Until) else ())
+    return [found for child in children for found in drawable(child)]
+
+
 # ---------------------------------------------------------------------------------------------
 # Signals of an episode
 

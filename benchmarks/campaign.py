@@ -103,9 +103,9 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=1000)
     parser.add_argument("--memory-episodes", type=int, default=10000)
     args = parser.parse_args()
-    from harness.campaign import _preloaded_context
+    from harness.campaign import preloaded_context
 
-    context = _preloaded_context()
+    context = preloaded_context()
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
           f"({os.cpu_count()} cores)")
     before = floor(args.episodes, context)

@@ -19,6 +19,8 @@ import sys
 import time
 from dataclasses import dataclass
 
+from harness.errors import BudgetError
+
 # Bytes per physics step held at once: the Episode's states (4), controls (2) and times (1),
 # the metrics' temporaries and MuJoCo's rollout buffers; measured ~87 B (mpc-wind, 400 000
 # steps). A recording adds what rerun buffers while encoding, measured ~440 B.
@@ -47,10 +49,6 @@ MPC_SOLVE_SECONDS_PER_N3 = 2e-10
 TRAJECTORY_SECONDS_PER_K2 = 4e-8
 # Estimates above this many seconds are announced and the episode shows its progress.
 ANNOUNCE_AFTER = 5.0
-
-
-class BudgetError(ValueError):
-    """A configuration that cannot fit: the message names the key, the value and the limit."""
 
 
 @dataclass(frozen=True)

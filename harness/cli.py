@@ -19,9 +19,10 @@ from threadpoolctl import threadpool_limits
 
 from controllers.trajectory import TrajectoryError
 from harness import budget, scenarios
-from harness.campaign import command as campaign_command
+from harness.campaign.command import command as campaign_command
 from harness.conformance import DEFAULT_TOLERANCE, check_model
 from harness.conformance import report_text as conformance_text
+from harness.errors import UsageError
 from harness.experiment import Run, build_plant, prepare, run_name, run_scenario, run_seed
 from harness.files import OutputError, check_writable, json_ready, make_directory, write_text
 from harness.metrics import report
@@ -32,10 +33,6 @@ from harness.validate import command as validate_command
 
 PROG = "python -m harness"
 RECORDINGS_DIR = "recordings"
-
-
-class UsageError(Exception):
-    """Bad input from the command line: printed as one line, exit code 2."""
 
 
 class _Outputs:

@@ -16,16 +16,16 @@ from __future__ import annotations
 import contextlib
 import errno
 import fcntl
+import json
 import math
 import os
+import re
 import stat
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-
-class OutputError(ValueError):
-    """A result file cannot be written: the message names the file and why, in one line."""
+from harness.errors import OutputError
 
 
 def _reason(error: OSError) -> str:
@@ -246,3 +246,30 @@ def json_ready(data):
         return value
 
     return clean(data, ""), replaced
+
+
+_NUMBER_LIST = re.compile(r"\[\s*([-+0-9.eE]+(?:,\s*[-+0-9.eE]+)*)\s*\]")
+
+
+def json_text(data: dict, *, indent: int = 1, number_rows: bool = False) -> str:
+    """The one JSON writer of the harness: every command's JSON file goes through it.
+
+    JSON has no Infinity or NaN: such a value is written as null and named, with what it was,
+    under "non_finite" (e.g. {"realised_cost": "inf"}), so a reader can tell null from absent;
+    allow_nan=False makes sure none slips through.
+
+    Args:
+      indent: spaces per level.
+      number_rows: each innermost list of numbers on one line (matrices read as rows).
+    """
+    data, replaced = json_ready(data)
+    if replaced:
+        data = {**data, "non_finite": replaced}
+    text = json.dumps(data, indent=indent, allow_nan=False)
+    if number_rows:
+        text = _NUMBER_LIST.sub(_one_line_list, text)
+    return text + "\n"
+
+
+def _one_line_list(match: re.Match) -> str:
+    return "[" + ", ".join(n.strip() for n in match.group(1).split(",")) + "]"

@@ -17,16 +17,12 @@ import numpy as np
 
 from controllers.base import Controller, Prediction, SolveInfo, SolveStatus
 from controllers.task import Task
+from harness.errors import ControllerError
 from harness.plants import Divergence, Plant
 from harness.plants.analytic import ZOHPropagator
 from harness.wind import Weather
 
 _FLOAT = np.dtype(float)
-
-
-class ControllerError(RuntimeError):
-    """A controller raised, or returned something that is not a finite control of shape (2,),
-    or exposed a `last_solve` / `prediction` of the wrong type."""
 
 
 @dataclass(frozen=True)

@@ -18,6 +18,8 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from scipy import stats
 
+from harness.tables import text_table
+
 CONFIDENCE = 0.95
 # 4 999 resamples put the Monte Carlo error of a 95 % BCa endpoint well under a tenth of the
 # interval's width on these sample sizes, at a quarter of the default's cost on 1 000 rows.
@@ -122,6 +124,33 @@ def column(table: pa.Table, name: str) -> np.ndarray:
     return np.asarray(table.column(name).to_numpy(zero_copy_only=False), dtype=float)
 
 
+def broken(table: pa.Table) -> tuple[np.ndarray, np.ndarray]:
+    """The one definition of a broken episode: it raised (an error row) or it diverged.
+
+    Such an episode has no value to average away: it is counted, never a success, and fails
+    every verdict. Returns (raised, diverged), (n,) bool masks, disjoint: a row that raised
+    has no divergence columns to read.
+    """
+    raised = np.array([e is not None for e in table.column("error").to_pylist()], dtype=bool)
+    diverged = np.isfinite(column(table, "diverged_time")) & ~raised
+    return raised, diverged
+
+
+def broken_seeds(table: pa.Table) -> list[tuple[int, str]]:
+    """(seed, why) of the broken episodes, in row order: "error: ..." or "diverged at t=..."."""
+    raised, diverged = broken(table)
+    seeds = table.column("seed").to_pylist()
+    errors = table.column("error").to_pylist()
+    when = column(table, "diverged_time")
+    return [(seed, f"error: {errors[i]}" if raised[i] else f"diverged at t={when[i]:.3f} s")
+            for i, seed in enumerate(seeds) if raised[i] or diverged[i]]
+
+
+def broken_count(summary: dict) -> int:
+    """Broken episodes over every configuration of a summary (see `broken`)."""
+    return sum(c["errors"] + c.get("diverged", 0) for c in summary["configs"])
+
+
 def _by_seed(table: pa.Table, name: str, seeds: range) -> np.ndarray:
     """(len(seeds),) values of a column by seed, NaN where the seed has no row or value."""
     out = np.full(len(seeds), np.nan)
@@ -163,11 +192,9 @@ def _summarize_config(table: pa.Table, config, radius: float) -> dict:
     # In seed order, not arrival order: the bootstrap resamples by index and a mean's rounding
     # depends on the order, and the summary must not depend on which worker finished first.
     table = table.sort_by("seed")
-    error = table.column("error").to_pylist()
-    failed = np.array([e is not None for e in error], dtype=bool)
     # A diverged episode has no final state (null errors): counted, never averaged away and
     # never a success.
-    diverged = np.isfinite(column(table, "diverged_time")) & ~failed
+    failed, diverged = broken(table)
     final = column(table, "final_position_error")
     n = table.num_rows
     ok = final[~failed & ~diverged]
@@ -210,21 +237,23 @@ def worst_seeds(table: pa.Table, config, *, count: int = WORST) -> list[dict]:
     errors; each with the command that replays and records it."""
     seeds = table.column("seed").to_pylist()
     errors = table.column("error").to_pylist()
+    raised, diverged = broken(table)
     final = column(table, "final_position_error")
     violations = np.nan_to_num(column(table, "bound_violation_steps"))
     failures = np.nan_to_num(column(table, "solver_failures"))
+    # A diverged episode has no final error: it ranks with the largest (inf).
     ranked = sorted(range(len(seeds)), key=lambda i: (
-        errors[i] is None, violations[i] == 0, failures[i] == 0,
+        not raised[i], violations[i] == 0, failures[i] == 0,
         -(final[i] if np.isfinite(final[i]) else math.inf), seeds[i]))
     out = []
     for i in ranked[:count]:
-        if errors[i] is not None:
+        if raised[i]:
             why = f"error: {errors[i]}"
         elif violations[i]:
             why = f"bound violated on {int(violations[i])} physics steps"
         elif failures[i]:
             why = f"{int(failures[i])} solver failures"
-        elif not np.isfinite(final[i]):
+        elif diverged[i]:
             why = "diverged"
         else:
             why = "largest final error"
@@ -275,11 +304,7 @@ def summary_table(summary: dict) -> str:
             _number(c["realised_cost"]["median"], 5), _fixed(c["max_control_norm"]),
             str(c["bound_violation_episodes"]), str(c["solver_failures"]),
             "-" if solve["median"] is None else f"{solve['median']:.2f}/{solve['p99']:.2f}"])
-    widths = [max(len(row[i]) for row in table) for i in range(len(header))]
-    lines = ["  ".join(cell.ljust(w) if i == 0 else cell.rjust(w)
-                       for i, (cell, w) in enumerate(zip(row, widths, strict=True)))
-             for row in table]
-    lines.insert(1, "  ".join("-" * w for w in widths))
+    lines = [text_table(table)]
     if summary["paired"]:
         lines += ["", "paired on the same seeds, final position error a - b:"]
         for p in summary["paired"]:

@@ -527,7 +527,7 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
     Bad input (a malformed suite, an unwritable output, a controller that cannot be loaded)
     raises before any episode runs; the CLI makes it one line and exit code 2.
     """
-    from harness.campaign import Progress
+    from harness.campaign.progress import Progress
     from harness.files import check_writable, write_text
 
     loaded = load_suite(suite)

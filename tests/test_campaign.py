@@ -21,12 +21,14 @@ from harness import campaign, stats
 from harness.campaign import (
     Configuration,
     configurations,
+    executors,
     flatten_metrics,
     is_timing,
     open_executor,
     parse_sweep,
     prepare_directory,
     run_campaign,
+    schedule,
 )
 from harness.cli import main
 
@@ -281,7 +283,7 @@ def test_cli_campaign_writes_every_output_and_prints_the_table(tmp_path, monkeyp
 
 
 def test_the_recording_draws_every_episode_of_every_configuration(paired, tmp_path):
-    from harness.campaign_record import entity, write_campaign_recording
+    from harness.campaign.recording import entity, write_campaign_recording
 
     path = write_campaign_recording(tmp_path / "c.rrd", paired, radius=0.5)
     reader = rrc.RrdReader(path)
@@ -321,7 +323,7 @@ def test_the_recording_draws_every_episode_of_every_configuration(paired, tmp_pa
 def test_bad_campaign_input_is_one_line_and_exit_2_before_any_episode(
         argv, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(campaign, "run_chunk", lambda *a: pytest.fail("an episode ran"))
+    monkeypatch.setattr(schedule, "run_chunk", lambda *a: pytest.fail("an episode ran"))
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1, err
@@ -331,7 +333,7 @@ def test_bad_campaign_input_is_one_line_and_exit_2_before_any_episode(
 @pytest.mark.dask
 def test_an_unreachable_scheduler_is_one_line(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setattr(campaign, "DASK_CONNECT_TIMEOUT", "0.3s")
+    monkeypatch.setattr(executors, "DASK_CONNECT_TIMEOUT", "0.3s")
     assert main(["campaign", "mpc-wind", "--seeds", "2", "--sim", "analytic",
                  "--dask", "tcp://127.0.0.1:9"]) == 2
     err = capsys.readouterr().err

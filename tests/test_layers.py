@@ -8,8 +8,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 ALLOWED = {"mujoco": {"harness/plants/mujoco.py", "harness/conformance.py"},
-           "rerun": {"harness/record.py", "harness/campaign_record.py"},
-           "dask": {"harness/campaign.py"}, "distributed": {"harness/campaign.py"},
+           "rerun": {"harness/record.py", "harness/campaign/recording.py"},
+           "dask": {"harness/campaign/executors.py"},
+           "distributed": {"harness/campaign/executors.py"},
            "harness": set()}
 
 

@@ -8,6 +8,7 @@ import json
 import pytest
 
 from harness import campaign, validate
+from harness.campaign import command as command_module
 from harness.campaign import configurations, run_campaign
 from harness.cli import main
 
@@ -70,7 +71,7 @@ def test_no_hold_completed_means_no_residual_not_zero(capsys):
 def test_sizes_seeds_and_idle_keys_are_one_line_and_exit_2(capsys, monkeypatch, argv,
                                                             message):
     # Refused before any executor starts (a Dask cluster would be reached first otherwise).
-    monkeypatch.setattr(campaign, "open_executor", lambda **_: pytest.fail("executor opened"))
+    monkeypatch.setattr(command_module, "open_executor", lambda **_: pytest.fail("executor opened"))
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert message in err and err.count("\n") == 1, err
@@ -78,7 +79,7 @@ def test_sizes_seeds_and_idle_keys_are_one_line_and_exit_2(capsys, monkeypatch, 
 
 def test_a_campaign_directory_has_one_writer_at_a_time(tmp_path):
     configs = configurations(["lqr-wind"], sim="analytic")
-    with campaign._exclusive(tmp_path / "busy"):
+    with campaign.exclusive(tmp_path / "busy"):
         with pytest.raises(ValueError, match="in use by another campaign"):
             run_campaign(configs, range(2), directory=tmp_path / "busy", workers=1)
     # Released: the same directory runs (the lock file does not make it "not empty").

@@ -1,4 +1,5 @@
-"""The Rerun recording of a campaign (campaign.rrd): one of the two modules that import rerun.
+"""The Rerun recording of a campaign (campaign.rrd): one of the two modules that import rerun
+(harness.record is the other).
 
 Per configuration, under /<configuration>: every episode's path at control rate drawn faintly
 over one another, the final positions as a point cloud (green within the success radius, red
@@ -19,6 +20,7 @@ import pyarrow.compute as pc
 import rerun as rr
 import rerun.blueprint as rrb
 
+from harness.campaign.dataset import requested_rows
 from harness.files import atomic_path
 from harness.record import APPLICATION_ID, versions
 
@@ -55,8 +57,6 @@ def write_campaign_recording(path: str | os.PathLike, result, *, radius: float) 
       result: a harness.campaign.CampaignResult; the paths are read back from its dataset.
       radius: the success radius drawn around the goal, m.
     """
-    from harness.campaign import requested_rows
-
     rows = requested_rows(result.directory, result.configurations, result.seeds, arrays=True)
     per_config = []
     for config in result.configurations:

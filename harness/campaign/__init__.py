@@ -1,0 +1,91 @@
+"""Campaigns: configurations x seeds -> rows, on any executor, resumable.
+
+A configuration is a scenario with one point of the sweep grid; every configuration runs on the
+same seeds, so seed i is the same weather for all of them (comparisons are paired). A row is a
+pure function of (configuration, seed); the executor only schedules chunks of seeds. Rows reach
+disk as chunks finish; a resume reads which (config_hash, seed) pairs are there.
+
+    configs = configurations(["mpc-wind"], sweeps=[parse_sweep("steps=51,100")], sim="analytic")
+    with open_executor(workers=2) as executor:
+        result = run_campaign(configs, range(200), directory=path, executor=executor)
+    result.rows      # pyarrow.Table of the requested (configuration, seed) rows
+    result.summary   # harness.stats.summarize(...): medians, rates, paired comparisons, CIs
+
+One idea a module, each importing only those above it:
+  configs    Sweep, Configuration, config_hash, resolve, configurations, default_directory
+  rows       what a worker computes: the setup cache, run_chunk, episode and error rows,
+             flatten_metrics, the column names
+  dataset    the directory: Manifest, PartWriter, read_rows, requested_rows, prepare_directory,
+             its lock and file names
+  executors  the process pool and Dask (the only module that imports dask or distributed)
+  progress   Progress, on stderr
+  schedule   run_campaign: chunking, size checks, a dead worker's retry, CampaignResult
+  recording  campaign.rrd (imports rerun; not imported here, so a campaign needs no viewer)
+  command    `python -m harness campaign`: the only module that prints or names a flag
+"""
+
+from harness.campaign.configs import (
+    CAMPAIGNS_DIR,
+    Configuration,
+    Sweep,
+    config_hash,
+    configurations,
+    default_directory,
+    parse_sweep,
+    resolve,
+)
+from harness.campaign.dataset import (
+    FLUSH_ROWS,
+    FLUSH_SECONDS,
+    LOCK,
+    MANIFEST,
+    RECORDING,
+    RESULTS,
+    SUMMARY,
+    Manifest,
+    PartWriter,
+    exclusive,
+    prepare_directory,
+    read_rows,
+    requested_rows,
+)
+from harness.campaign.executors import (
+    CampaignExecutor,
+    check_workers,
+    open_executor,
+    preloaded_context,
+    start_method,
+)
+from harness.campaign.progress import Progress
+from harness.campaign.rows import (
+    ARRAYS,
+    DIVERGED_COLUMNS,
+    IDENTITY,
+    PATH,
+    SUCCESS_RADIUS,
+    episode_row,
+    error_row,
+    flatten_metrics,
+    is_timing,
+    run_chunk,
+)
+from harness.campaign.schedule import (
+    MAX_CHUNK,
+    MAX_EPISODES,
+    CampaignResult,
+    check_size,
+    chunk_size,
+    run_campaign,
+)
+from harness.seeds import MAX_SEED
+
+__all__ = [
+    "ARRAYS", "CAMPAIGNS_DIR", "DIVERGED_COLUMNS", "FLUSH_ROWS", "FLUSH_SECONDS", "IDENTITY",
+    "LOCK", "MANIFEST", "MAX_CHUNK", "MAX_EPISODES", "MAX_SEED", "PATH", "RECORDING",
+    "RESULTS", "SUCCESS_RADIUS", "SUMMARY", "CampaignExecutor", "CampaignResult",
+    "Configuration", "Manifest", "PartWriter", "Progress", "Sweep", "check_size",
+    "check_workers", "chunk_size", "config_hash", "configurations", "default_directory",
+    "episode_row", "error_row", "exclusive", "flatten_metrics", "is_timing", "open_executor",
+    "parse_sweep", "preloaded_context", "prepare_directory", "read_rows", "requested_rows",
+    "resolve", "run_campaign", "run_chunk", "start_method",
+]

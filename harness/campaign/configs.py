@@ -1,0 +1,180 @@
+"""Configurations: a scenario at one point of the sweep grid, resolved, hashed and named.
+
+Every configuration of a campaign runs on the same seeds, so seed i is the same weather for all
+of them (comparisons are paired); a row is keyed by (config_hash, seed).
+"""
+
+from __future__ import annotations
+
+import collections
+import hashlib
+import itertools
+import json
+import shlex
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from harness import scenarios
+from harness.errors import ParameterError
+from harness.scenarios import Scenario
+
+CAMPAIGNS_DIR = Path("recordings") / "campaigns"
+# The replay command a row names is a `run` command line: what a reader types to see it.
+PROG = "python -m harness"
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """One sweep `KEY=V1,V2,...`: a config key and the texts of its values, in order."""
+
+    key: str
+    values: tuple[str, ...]
+
+
+def parse_sweep(text: str) -> Sweep:
+    """`KEY=V1,V2,...`; commas inside brackets belong to a value (`task.x_goal=[1,0,0,0],[2,...]`).
+
+    Raises:
+      ParameterError: no `=`, no key, or an empty value.
+    """
+    key, sep, rest = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ParameterError(f"`sweep` expects KEY=V1,V2,..., got {text!r}")
+    values, depth, current = [], 0, ""
+    for char in rest:
+        depth += {"[": 1, "]": -1}.get(char, 0)
+        if char == "," and depth == 0:
+            values.append(current.strip())
+            current = ""
+        else:
+            current += char
+    values.append(current.strip())
+    if any(not v for v in values):
+        raise ParameterError(f"`sweep` {key}: empty value in {rest!r}")
+    if len(set(values)) != len(values):
+        raise ParameterError(f"`sweep` {key}: repeated value in {rest!r}")
+    return Sweep(key=key, values=tuple(values))
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """A resolved scenario of a campaign.
+
+    Attributes:
+      label: how tables and views name it: the scenario, then the sweep point (`mpc-wind
+        steps=100`).
+      scenario: the resolved config every seed runs.
+      overrides: the `KEY=VALUE` assignments applied to the named scenario (the campaign's
+        overrides, then the sweep point), as `run --set` takes them.
+      sweep: (key, value) of the sweep point; values as their columns store them.
+      config_hash: 16 hex digits of the resolved config; rows and resumes are keyed by it.
+    """
+
+    label: str
+    scenario: Scenario
+    overrides: tuple[str, ...]
+    sweep: tuple[tuple[str, Any], ...]
+    config_hash: str
+
+    def replay_command(self, seed: int) -> str:
+        """The `run` command that replays and records this configuration's episode `seed`."""
+        words = [*PROG.split(), "run", self.scenario.name, "--seed", str(seed),
+                 "--sim", self.scenario.sim.plant]
+        if self.scenario.controller != scenarios.get(self.scenario.name).controller:
+            words += ["--controller", self.scenario.controller]
+        for assignment in self.overrides:
+            words += ["--set", assignment]
+        return shlex.join(words)
+
+
+def config_hash(scenario: Scenario) -> str:
+    """Of everything that decides an episode (the description does not)."""
+    config = scenario.to_dict()
+    config.pop("description", None)
+    text = json.dumps(config, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def resolve(name: str, overrides: Sequence[str], *, sim: str | None = None,
+            controller: str | None = None) -> Scenario:
+    """As `run` resolves its arguments: the overrides in order, then sim, then controller."""
+    scenario = scenarios.with_overrides(scenarios.get(name), list(overrides))
+    if sim:
+        scenario = scenarios.with_overrides(scenario, [f"sim.plant={sim}"])
+    if controller:
+        scenario = scenarios.with_overrides(scenario, [f"controller={controller}"])
+    return scenario
+
+
+def configurations(names: Sequence[str], *, sweeps: Sequence[Sweep] = (),
+                   overrides: Sequence[str] = (), sim: str | None = None,
+                   controller: str | None = None) -> tuple[Configuration, ...]:
+    """Scenarios x the cartesian product of the sweeps, resolved and validated.
+
+    Raises:
+      ValueError: an unknown scenario or key, a value its field rejects, a key swept twice or
+        both swept and overridden, or a repeated scenario; the message names it.
+    """
+    if not names:
+        raise ValueError("a campaign needs at least one scenario")
+    if len(set(names)) != len(names):
+        raise ValueError(f"repeated scenario in {' '.join(names)}")
+    keys = [s.key for s in sweeps]
+    if len(set(keys)) != len(keys):
+        raise ParameterError(f"`sweep` {keys[0]} given twice; give all its values in one `sweep`")
+    fixed = {a.partition("=")[0].strip() for a in overrides}
+    for key in keys:
+        if key in fixed:
+            raise ParameterError(f"`sweep` {key} is also given by `overrides`; give it one way")
+    out = []
+    for name in names:
+        for point in itertools.product(*[s.values for s in sweeps]):
+            assignments = [f"{k}={v}" for k, v in zip(keys, point, strict=True)]
+            scenario = resolve(name, [*overrides, *assignments], sim=sim, controller=controller)
+            label = " ".join([name, *assignments])
+            sweep = tuple((s.key, _column_value(s, value))
+                          for s, value in zip(sweeps, point, strict=True))
+            out.append(Configuration(label=label, scenario=scenario,
+                                     overrides=(*overrides, *assignments), sweep=sweep,
+                                     config_hash=config_hash(scenario)))
+    hashes = collections.Counter(c.config_hash for c in out)
+    same = [c.label for c in out if hashes[c.config_hash] > 1]
+    if same:
+        raise ValueError(f"configurations {' and '.join(same[:2])} resolve to the same config")
+    return tuple(out)
+
+
+def _column_value(sweep: Sweep, text: str) -> Any:
+    """A sweep value as its column stores it: a number when every value of the sweep is one
+    (so the column is numeric), the text otherwise."""
+    numbers = []
+    for value in sweep.values:
+        try:
+            number = json.loads(value)
+        except json.JSONDecodeError:
+            return text
+        if isinstance(number, bool) or not isinstance(number, (int, float)):
+            return text
+        numbers.append(number)
+    value = json.loads(text)
+    return value if all(isinstance(n, int) for n in numbers) else float(value)
+
+
+def default_directory(names: Sequence[str], sweeps: Sequence[Sweep], overrides: Sequence[str],
+                      sim: str | None, controller: str | None, seeds: range) -> Path:
+    """recordings/campaigns/<scenarios>[-<sweeps>][-<plant>][-set<hash>]-seeds<first>-<last>."""
+    parts = ["-".join(names)]
+    for sweep in sweeps:
+        parts.append(f"{sweep.key.rpartition('.')[2]}{'_'.join(sweep.values)}")
+    if sim:
+        parts.append(sim)
+    if overrides or controller:
+        extra = json.dumps([list(overrides), controller]).encode()
+        parts.append(f"set{hashlib.sha256(extra).hexdigest()[:6]}")
+    parts.append(f"seeds{seeds.start}-{seeds.stop - 1}")
+    name = "-".join(parts)
+    safe = "".join(c if c.isalnum() or c in "-_.," else "_" for c in name)
+    return CAMPAIGNS_DIR / safe

@@ -1,0 +1,125 @@
+"""Executors: a process pool or Dask behind one concurrent.futures interface.
+
+The only module that imports dask and distributed (lazily: they are an optional extra).
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import contextlib
+import multiprocessing
+import os
+from collections.abc import Callable, Iterator
+
+from harness.errors import ParameterError, one_line
+
+DASK_CONNECT_TIMEOUT = "10s"
+
+
+def start_method() -> str:
+    """forkserver where there is one (Linux, macOS), else spawn.
+
+    Not fork: the parent may hold threads (Rerun's and tqdm's, a Dask client's loop) and BLAS
+    pools that a forked child inherits in whatever state they were, which can deadlock. The
+    fork server is a clean process that imports the harness once (preloaded below) and forks
+    each worker from there, so a worker starts in milliseconds instead of re-importing CVXPY
+    and MuJoCo as spawn would (~1.5 s each).
+    """
+    return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
+
+
+def preloaded_context() -> multiprocessing.context.BaseContext:
+    context = multiprocessing.get_context(start_method())
+    if context.get_start_method() == "forkserver":
+        # Takes effect when the fork server starts (once per process).
+        context.set_forkserver_preload(["harness.campaign", "harness.plants.mujoco"])
+    return context
+
+
+class CampaignExecutor:
+    """A concurrent.futures.Executor and what the scheduler needs to know about it.
+
+    Attributes:
+      executor: submit(fn, *args) -> concurrent.futures.Future.
+      workers: processes that run chunks at once.
+      description: for the log line ("2 worker processes", "Dask at tcp://...").
+    """
+
+    def __init__(self, executor: cf.Executor, workers: int, description: str,
+                 restart: Callable[[], cf.Executor] | None = None):
+        self.executor, self.workers, self.description = executor, workers, description
+        self._restart = restart
+
+    def submit(self, fn, *args) -> cf.Future:
+        return self.executor.submit(fn, *args)
+
+    def restart(self) -> None:
+        """After a worker process died: a process pool is broken for good and is replaced;
+        Dask replaces its workers itself."""
+        if self._restart is not None:
+            self.executor.shutdown(wait=False, cancel_futures=True)
+            self.executor = self._restart()
+
+
+def check_workers(workers: int | None) -> None:
+    """Raises ParameterError: `workers` given and below 1."""
+    if workers is not None and workers < 1:
+        raise ParameterError(f"`workers` must be >= 1, got {workers}")
+
+
+@contextlib.contextmanager
+def open_executor(*, workers: int | None = None,
+                  dask: str | None = None) -> Iterator[CampaignExecutor]:
+    """A process pool of `workers` (default: the cores), or Dask: "local" starts a LocalCluster
+    of `workers` single-threaded worker processes, "tcp://HOST:PORT" connects to a scheduler.
+
+    Raises:
+      ParameterError: workers < 1, Dask not installed, or the scheduler cannot be reached.
+    """
+    check_workers(workers)
+    if dask is None:
+        count = workers or os.cpu_count() or 1
+        context = preloaded_context()
+
+        def pool() -> cf.Executor:
+            return cf.ProcessPoolExecutor(max_workers=count, mp_context=context)
+
+        executor = CampaignExecutor(pool(), count, f"{count} worker process"
+                                    f"{'es' if count > 1 else ''}", restart=pool)
+        try:
+            yield executor
+        finally:
+            executor.executor.shutdown(wait=True, cancel_futures=True)
+        return
+    try:
+        import distributed
+    except ImportError:
+        raise ParameterError("`dask` needs the dask extra: pip install -e '.[dask]'") from None
+    with contextlib.ExitStack() as stack:
+        if dask == "local":
+            import dask as dask_config
+
+            count = workers or os.cpu_count() or 1
+            # Dask's nannies start workers by spawn; from our preloaded fork server instead,
+            # they start with the harness imported (seconds saved per worker).
+            stack.enter_context(dask_config.config.set(
+                {"distributed.worker.multiprocessing-method": preloaded_context()
+                 .get_start_method()}))
+            cluster = stack.enter_context(distributed.LocalCluster(
+                n_workers=count, threads_per_worker=1, processes=True,
+                dashboard_address=None))
+            client = stack.enter_context(distributed.Client(cluster))
+            description = f"Dask LocalCluster of {count} worker processes"
+        else:
+            try:
+                client = stack.enter_context(
+                    distributed.Client(dask, timeout=DASK_CONNECT_TIMEOUT))
+            except (OSError, ValueError, TypeError) as error:
+                raise ParameterError(f"`dask` {dask}: cannot reach the scheduler: "
+                                 f"{one_line(error)}") from None
+            count = sum(w.get("nthreads", 1)
+                        for w in client.scheduler_info()["workers"].values()) or 1
+            description = f"Dask at {dask} ({count} worker threads)"
+        # pure=False: a chunk re-run after a worker died must run again, not be deduplicated.
+        yield CampaignExecutor(client.get_executor(pure=False), count, description)
+

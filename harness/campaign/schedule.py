@@ -1,0 +1,239 @@
+"""Scheduling: chunks of seeds to the executor, rows to disk as they come, a dead worker's
+chunk re-run once; `run_campaign` is the library's entry point."""
+
+from __future__ import annotations
+
+import collections
+import concurrent.futures as cf
+import contextlib
+import math
+import os
+import tempfile
+import time
+from collections.abc import Iterable, Sequence
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow as pa
+
+from harness import stats
+from harness.campaign.configs import Configuration
+from harness.campaign.dataset import (
+    FLUSH_ROWS,
+    FLUSH_SECONDS,
+    PartWriter,
+    exclusive,
+    prepare_directory,
+    requested_rows,
+    sweep_types,
+)
+from harness.campaign.executors import CampaignExecutor, open_executor
+from harness.campaign.progress import Progress
+from harness.campaign.rows import SUCCESS_RADIUS, error_row, run_chunk
+from harness.errors import ParameterError, one_line
+from harness.seeds import seed_range
+
+# A chunk is at most this many seeds: big enough that scheduling costs nothing next to the
+# episodes, small enough that a kill loses little and the progress bar moves.
+MAX_CHUNK = 25
+
+
+@dataclass(frozen=True)
+class CampaignResult:
+    """What a campaign produced.
+
+    Attributes:
+      directory: where the dataset, manifest and summary are.
+      configurations: in campaign order.
+      seeds: the seeds asked for.
+      rows: the requested rows (without the paths), read back from disk.
+      summary: harness.stats.summarize of the rows (JSON-ready).
+      episodes_run: episodes this call ran (the rest were on disk already).
+      elapsed_s: wall time of this call.
+      worker_deaths: chunks whose worker process died (their seeds were re-run once).
+    """
+
+    directory: Path
+    configurations: tuple[Configuration, ...]
+    seeds: range
+    rows: pa.Table
+    summary: dict
+    episodes_run: int
+    elapsed_s: float
+    worker_deaths: int
+
+
+def chunk_size(todo: int, workers: int) -> int:
+    """About four chunks per worker per configuration, so the last ones balance the load."""
+    return max(1, min(MAX_CHUNK, math.ceil(todo / (4 * workers))))
+
+
+# A campaign's rows and its list of pending chunks live in the parent's memory: ten million
+# episodes (~2 GB of rows at ~200 B each, weeks of CPU at ~30 ms each) is beyond any use here.
+MAX_EPISODES = 10_000_000
+
+
+def check_size(n_configs: int, seeds: range) -> None:
+    """Refuse a campaign too large to hold or with seeds beyond the int64 column.
+
+    Raises:
+      ParameterError: naming `seeds` (or `first_seed`) and the limit.
+    """
+    seed_range(seeds.start, len(seeds))
+    episodes = n_configs * len(seeds)
+    if episodes > MAX_EPISODES:
+        raise ParameterError(f"{n_configs} configuration(s) x `seeds` {len(seeds)} = "
+                             f"{episodes} "
+                             f"episodes, over the limit of {MAX_EPISODES}; run fewer seeds "
+                             f"(a median's interval narrows as 1/sqrt(seeds): 10 000 is "
+                             f"plenty)")
+
+
+def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
+                 directory: str | os.PathLike | None = None,
+                 executor: CampaignExecutor | None = None, workers: int | None = None,
+                 resume: bool = False, radius: float = SUCCESS_RADIUS,
+                 progress: Progress | None = None, flush_rows: int = FLUSH_ROWS,
+                 flush_seconds: float = FLUSH_SECONDS) -> CampaignResult:
+    """Run every configuration on every seed; return the rows and their summary.
+
+    Args:
+      configs: from configurations().
+      seeds: wind seeds, the same for every configuration (contiguous: a range).
+      directory: the campaign directory; None runs in a temporary one, deleted after.
+      executor: from open_executor(); default a process pool of `workers`.
+      resume: skip the (config_hash, seed) pairs already in `directory`.
+      radius: success radius of the summary, m.
+      progress: a Progress, or None for none.
+    """
+    seeds = _as_range(seeds)
+    configs = tuple(configs)
+    check_size(len(configs), seeds)
+    if directory is None:
+        with tempfile.TemporaryDirectory(prefix="campaign-") as scratch:
+            return run_campaign(configs, seeds, directory=scratch, executor=executor,
+                                workers=workers, radius=radius, progress=progress,
+                                flush_rows=flush_rows, flush_seconds=flush_seconds)
+    directory = Path(directory)
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(exclusive(directory))
+        manifest, done = prepare_directory(directory, configs, resume=resume)
+        started = time.perf_counter()
+        if executor is None:
+            executor = stack.enter_context(open_executor(workers=workers))
+        writer = PartWriter(directory, manifest, sweep_types(configs), flush_rows=flush_rows,
+                            flush_seconds=flush_seconds)
+        deaths = _execute(configs, seeds, done, executor, writer, progress)
+    elapsed = time.perf_counter() - started
+    rows = requested_rows(directory, configs, seeds)
+    summary = stats.summarize(rows, configs, seeds=seeds, radius=radius,
+                              episodes_run=writer.written, elapsed_s=elapsed)
+    return CampaignResult(directory=directory, configurations=configs, seeds=seeds, rows=rows,
+                          summary=summary, episodes_run=writer.written, elapsed_s=elapsed,
+                          worker_deaths=deaths)
+
+
+
+def _as_range(seeds: Iterable[int]) -> range:
+    if isinstance(seeds, range) and seeds.step == 1:
+        return seeds
+    values = sorted(seeds)
+    if not values or values != list(range(values[0], values[-1] + 1)):
+        raise ParameterError("`seeds` must be a non-empty run of consecutive integers")
+    return range(values[0], values[-1] + 1)
+
+
+def _execute(configs: Sequence[Configuration], seeds: range, done: set[tuple[str, int]],
+             executor: CampaignExecutor, writer: PartWriter,
+             progress: Progress | None) -> int:
+    """Schedule the chunks not on disk, write rows as they come, re-run a dead worker's once.
+
+    Returns the number of chunks whose worker died.
+    """
+    pending: collections.deque[tuple[Configuration, tuple[int, ...], bool]] = collections.deque()
+    for config in configs:
+        todo = [s for s in seeds if (config.config_hash, s) not in done]
+        size = chunk_size(len(todo), executor.workers)
+        pending += [(config, tuple(todo[i:i + size]), False) for i in range(0, len(todo), size)]
+    total = sum(len(c[1]) for c in pending)
+    if progress is not None:
+        progress.start(total, skipped=len(seeds) * len(configs) - total,
+                       where=executor.description)
+    # Two chunks per worker in flight: none idles between chunks, and the queue of arguments
+    # and results stays small however many episodes there are.
+    limit = 2 * executor.workers
+    in_flight: dict[cf.Future, tuple[Configuration, tuple[int, ...], bool]] = {}
+    deaths = 0
+    try:
+        while pending or in_flight:
+            while pending and len(in_flight) < limit:
+                # A re-run after a death runs alone: a broken pool fails every chunk in flight,
+                # and only a chunk that was alone when its worker died is the one to blame.
+                alone = pending[0][2] or any(c[2] for c in in_flight.values())
+                if alone and in_flight:
+                    break
+                chunk = pending.popleft()
+                try:
+                    in_flight[executor.submit(run_chunk, chunk[0], chunk[1])] = chunk
+                except BrokenProcessPool:
+                    pending.appendleft(chunk)
+                    executor.restart()
+            finished, _ = cf.wait(list(in_flight), timeout=writer.seconds_left(),
+                                  return_when=cf.FIRST_COMPLETED)
+            broken = False
+            for future in finished:
+                config, chunk_seeds, retried = in_flight.pop(future)
+                try:
+                    rows = future.result()
+                except Exception as error:  # the worker died (or could not unpickle)
+                    deaths += 1
+                    broken |= isinstance(error, BrokenProcessPool)
+                    rows = _after_death(config, chunk_seeds, retried, error, pending, progress)
+                writer.add(rows)
+                if progress is not None and rows:
+                    progress.update(len(rows))
+            if broken:
+                # Every chunk in flight on a broken pool has failed with it; the loop above
+                # collects them as they come, then a fresh pool takes the re-runs.
+                for future in cf.as_completed(list(in_flight)):
+                    config, chunk_seeds, retried = in_flight.pop(future)
+                    try:
+                        rows = future.result()
+                    except Exception as error:
+                        deaths += 1
+                        rows = _after_death(config, chunk_seeds, retried, error, pending,
+                                            progress)
+                    writer.add(rows)
+                    if progress is not None and rows:
+                        progress.update(len(rows))
+                executor.restart()
+            if writer.due():
+                writer.flush()
+    finally:
+        writer.flush(final=True)
+        if progress is not None:
+            progress.close()
+    return deaths
+
+
+def _after_death(config: Configuration, seeds: tuple[int, ...], retried: bool,
+                 error: BaseException, pending: collections.deque,
+                 progress: Progress | None) -> list[dict]:
+    """A worker died running `seeds`: re-run each seed once on its own (so the one that kills
+    its worker is found and the others finish); a seed that kills it again is an error row."""
+    what = f"{config.label} seed{'s' if len(seeds) > 1 else ''} {_seed_text(seeds)}"
+    if retried:
+        message = f"the worker process died twice running this episode ({one_line(error)})"
+        if progress is not None:
+            progress.write(f"campaign: {what}: worker died again; recorded as an error row")
+        return [error_row(config, seed, message) for seed in seeds]
+    if progress is not None:
+        progress.write(f"campaign: a worker process died running {what} ({one_line(error)}); "
+                       f"re-running them once")
+    pending.extendleft((config, (seed,), True) for seed in reversed(seeds))
+    return []
+
+
+def _seed_text(seeds: Sequence[int]) -> str:
+    return str(seeds[0]) if len(seeds) == 1 else f"{seeds[0]}-{seeds[-1]}"

@@ -1,0 +1,48 @@
+"""The harness's exception types, in one place (the CLI maps each to an exit code).
+
+Every one is raised with the field and the value in its message. `controllers` keeps its own
+`TrajectoryError`: controllers must not import the harness. Library code names its parameters,
+never a command-line flag: a `ParameterError` writes a parameter as `name` (backquoted), and
+the command that called it says the flag instead (`ParameterError.worded`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+
+class UsageError(Exception):
+    """Bad input from the command line: printed as one line, exit code 2."""
+
+
+class ParameterError(ValueError):
+    """A library call's argument is refused; the message writes each parameter as `name`."""
+
+    def worded(self, flags: Mapping[str, str]) -> str:
+        """The message with each `parameter` a flag of `flags` knows replaced by that flag."""
+        text = str(self)
+        for parameter, flag in flags.items():
+            text = text.replace(f"`{parameter}`", flag)
+        return text
+
+
+class OutputError(ValueError):
+    """A result file cannot be written: the message names the file and why, in one line."""
+
+
+class BudgetError(ValueError):
+    """A configuration that cannot fit: the message names the key, the value and the limit."""
+
+
+class SuiteError(ValueError):
+    """A malformed suite: the message names the file, the check and the field."""
+
+
+class ControllerError(RuntimeError):
+    """A controller raised, or returned something that is not a finite control of shape (2,),
+    or exposed a `last_solve` / `prediction` of the wrong type."""
+
+
+def one_line(error: BaseException) -> str:
+    """`TypeName: message` on one line, whatever the message held (a row's error cell, a log)."""
+    return " ".join(f"{type(error).__name__}: {error}".split())

@@ -29,7 +29,7 @@ from harness.metrics import report
 from harness.plot import require_matplotlib, write_figure
 from harness.record import show_live, write_recording
 from harness.runner import ControllerError
-from harness.validate import command as validate_command
+from harness.validate.command import command as validate_command
 
 PROG = "python -m harness"
 RECORDINGS_DIR = "recordings"

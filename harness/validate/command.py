@@ -1,0 +1,58 @@
+"""`python -m harness validate`: the only module of the package that prints or names a flag."""
+
+from __future__ import annotations
+
+from harness import scenarios
+from harness.campaign.command import flags_named
+from harness.campaign.progress import Progress
+from harness.files import check_writable, write_text
+from harness.seeds import count_problem
+from harness.validate.report import json_report, junit_xml, table_text
+from harness.validate.run import validate
+from harness.validate.suite import (
+    DEFAULT_CONTROLLER,
+    configuration_of,
+    controllers_of,
+    load_suite,
+)
+
+# The library's parameters as this command's flags (harness.errors.ParameterError).
+FLAGS = {"seeds": "--seeds", "workers": "--workers", "dask": "--dask", "directory": "--out"}
+
+
+def command(*, suite: str | None, controller: str | None, seeds: int | None,
+            workers: int | None, dask: str | None, junit: str | None, json_path: str | None,
+            out: str | None, quiet: bool) -> int:
+    """`python -m harness validate`: 0 when nothing FAILs, 1 when something does.
+
+    Bad input (a malformed suite, an unwritable output, a controller that cannot be loaded)
+    raises before any episode runs; the CLI makes it one line and exit code 2.
+    """
+    loaded = load_suite(suite)
+    under_test = controller or DEFAULT_CONTROLLER
+    if seeds is not None and count_problem(seeds) is not None:
+        raise ValueError(f"--seeds {count_problem(seeds)}")
+    for check in loaded.checks:  # the controller under test must resolve in every check
+        try:
+            for name in controllers_of(check, under_test):
+                configuration_of(check, name)
+        except ValueError as error:
+            raise ValueError(f"check {check.name!r}: {error}") from None
+    if under_test not in scenarios.BUILTIN_CONTROLLERS:
+        from harness.experiment import load_factory
+
+        load_factory(under_test)  # a module that cannot be imported fails now, in one line
+    for path in (junit, json_path):
+        if path is not None:
+            check_writable(path)
+    with flags_named(FLAGS):
+        report = validate(loaded, controller=under_test, seeds=seeds, workers=workers,
+                          dask=dask, directory=out, progress=None if quiet else Progress())
+    print(table_text(report))
+    if json_path is not None:
+        write_text(json_path, json_report(report))
+        print(f"wrote {json_path}")
+    if junit is not None:
+        write_text(junit, junit_xml(report))
+        print(f"wrote {junit}")
+    return 1 if report.failed else 0

@@ -1,0 +1,95 @@
+"""Views of the verdicts: the printed table, the JSON report, the JUnit XML file."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from xml.etree import ElementTree
+
+from harness.files import json_text
+from harness.tables import text_table
+from harness.validate.suite import Suite
+from harness.validate.verdicts import FAIL, INCONCLUSIVE, PASS, Verdict
+
+
+@dataclass(frozen=True)
+class Report:
+    """Attributes: suite, controller (under test), verdicts, elapsed_s, episodes."""
+
+    suite: Suite
+    controller: str
+    verdicts: tuple[Verdict, ...]
+    elapsed_s: float
+    episodes: int
+
+    def counts(self) -> dict[str, int]:
+        return {v: sum(1 for x in self.verdicts if x.verdict == v)
+                for v in (PASS, FAIL, INCONCLUSIVE)}
+
+    @property
+    def failed(self) -> bool:
+        return any(v.verdict == FAIL for v in self.verdicts)
+
+    def to_dict(self) -> dict:
+        return {"suite": str(self.suite.path), "controller": self.controller,
+                "counts": self.counts(), "episodes": self.episodes,
+                "elapsed_s": self.elapsed_s, "checks": [v.to_dict() for v in self.verdicts]}
+
+
+def table_text(report: Report) -> str:
+    """The verdict table as printed."""
+    header = ("check", "statistic [95 % CI]", "threshold", "seeds", "verdict")
+    rows = []
+    for v in report.verdicts:
+        check = v.check
+        if v.value is None:
+            statistic = "-"
+        elif check.is_hard:
+            statistic = f"worst {v.value:.4g}"
+        elif v.ci is None:
+            statistic = f"{check.statistic} {v.value:.4g} (no interval)"
+        else:
+            statistic = f"{check.statistic} {v.value:.3g} [{v.ci[0]:.3g}, {v.ci[1]:.3g}]"
+        rows.append((check.name, statistic, f"{check.comparator} {check.threshold:g}",
+                     str(v.n), v.verdict))
+    lines = [text_table([header, *rows], numbers_right=False)]
+    for v in report.verdicts:
+        if v.verdict != PASS:
+            lines.append(f"{v.verdict}: {v.check.name}: {v.reason}")
+            for worst in v.worst:
+                lines.append(f"    seed {worst['seed']} ({worst['why']}): {worst['command']}")
+    counts = report.counts()
+    lines.append(f"{report.controller}: {counts[PASS]} passed, {counts[FAIL]} failed, "
+                 f"{counts[INCONCLUSIVE]} inconclusive ({report.episodes} episodes run, "
+                 f"{report.elapsed_s:.0f} s)")
+    return "\n".join(lines)
+
+
+def json_report(report: Report) -> str:
+    """The verdicts as JSON, through the harness's one JSON writer (no NaN, no Infinity)."""
+    return json_text(report.to_dict())
+
+
+def junit_xml(report: Report) -> str:
+    """One testsuite, one testcase per check: FAIL as <failure>, INCONCLUSIVE as <skipped>."""
+    counts = report.counts()
+    suite = ElementTree.Element("testsuite", {
+        "name": f"harness validate {report.suite.name}", "tests": str(len(report.verdicts)),
+        "failures": str(counts[FAIL]), "errors": "0", "skipped": str(counts[INCONCLUSIVE]),
+        "time": f"{report.elapsed_s:.3f}"})
+    properties = ElementTree.SubElement(suite, "properties")
+    ElementTree.SubElement(properties, "property", {"name": "controller",
+                                                    "value": report.controller})
+    for v in report.verdicts:
+        case = ElementTree.SubElement(suite, "testcase", {
+            "classname": f"{report.suite.name}.{v.check.scenario}", "name": v.check.name,
+            "time": "0"})
+        details = "\n".join([v.reason] + [f"seed {w['seed']} ({w['why']}): {w['command']}"
+                                          for w in v.worst])
+        if v.verdict == FAIL:
+            ElementTree.SubElement(case, "failure", {"message": v.reason,
+                                                     "type": "FAIL"}).text = details
+        elif v.verdict == INCONCLUSIVE:
+            ElementTree.SubElement(case, "skipped", {"message": v.reason})
+        ElementTree.SubElement(case, "system-out").text = details
+    ElementTree.indent(suite)
+    return ElementTree.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"

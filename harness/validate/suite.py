@@ -1,0 +1,214 @@
+"""Suites: a TOML file parsed into frozen Check values, every field checked before any episode.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from harness import scenarios
+from harness.campaign import Configuration, configurations
+from harness.errors import SuiteError
+from harness.seeds import count_problem, seed_problem
+
+# The shipped suites are package data of harness (pyproject's package-data).
+SUITES_DIR = Path(__file__).resolve().parent.parent / "suites"
+DEFAULT_SUITE = SUITES_DIR / "default.toml"
+UNDER_TEST = "under-test"  # a check's controller: the one being validated
+DEFAULT_CONTROLLER = "mpc"
+STATISTICS = ("median", "p90", "p99", "mean", "max", "rate", "paired")
+COMPARATORS = ("<", "<=", ">", ">=")
+# The scalar columns of a campaign row that a check may judge (the run JSON, flattened);
+# tests/test_validate.py holds this list to the columns a real row has.
+METRICS = (
+    "final_position_error", "final_state_error", "max_control_norm",
+    "control_bound_violation", "bound_violation_steps", "realised_cost", "solver_failures",
+    "solve_ms_median", "solve_ms_p95", "solve_ms_max", "act_ms_median", "act_ms_p95",
+    "act_ms_max", "model_residual_max", "model_residual_rms", "wait_steps_median",
+    "wait_steps_max", "steps", "physics_steps",
+)
+
+
+@dataclass(frozen=True)
+class Check:
+    """One claim, judged on a campaign's rows.
+
+    Attributes:
+      name: what it claims, in words.
+      scenario: a scenario name (`python -m harness list`).
+      overrides: `KEY=VALUE` assignments, as scenarios.with_overrides takes them.
+      controller: UNDER_TEST (the controller being validated) or a fixed
+        controller name or MODULE:FACTORY (e.g. "open-loop" for the report's reference plan).
+      metric: a column of the campaign rows (METRICS).
+      statistic: one of STATISTICS. "rate" is the share of episodes with metric <= radius;
+        "paired" is the median over seeds of (this controller's metric - `against`'s).
+      comparator, threshold: the claim is `statistic comparator threshold`.
+      seeds: episodes (seeds first_seed .. first_seed + seeds - 1).
+      radius: for "rate".
+      against: for "paired": the other controller, on the same scenario and seeds.
+      hard: FAIL on any single episode beyond the threshold ("max" is always hard).
+      sim: the plant, "mujoco" or "analytic".
+    """
+
+    name: str
+    scenario: str
+    metric: str
+    statistic: str
+    comparator: str
+    threshold: float
+    seeds: int
+    overrides: tuple[str, ...] = ()
+    controller: str = UNDER_TEST
+    radius: float | None = None
+    against: str | None = None
+    hard: bool = False
+    sim: str = "mujoco"
+
+    @property
+    def is_hard(self) -> bool:
+        return self.hard or self.statistic == "max"
+
+
+@dataclass(frozen=True)
+class Suite:
+    """Attributes: name (the file's stem), path, checks, first_seed."""
+
+    name: str
+    path: Path
+    checks: tuple[Check, ...]
+    first_seed: int = 0
+
+
+_FIELDS = {f.name for f in dataclasses.fields(Check)}
+_REQUIRED = ("name", "scenario", "metric", "statistic", "comparator", "threshold", "seeds")
+
+
+def load_suite(path: str | Path | None = None) -> Suite:
+    """Parse and validate a suite file (default: the shipped one).
+
+    Raises:
+      SuiteError: unreadable TOML, or a check with an unknown or missing field, an unknown
+        scenario, metric, statistic, comparator or controller; one line naming it.
+    """
+    path = Path(path) if path is not None else DEFAULT_SUITE
+    try:
+        data = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise SuiteError(f"suite {path}: no such file") from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise SuiteError(f"suite {path}: cannot read it: {error}") from None
+    except tomllib.TOMLDecodeError as error:
+        raise SuiteError(f"suite {path}: not valid TOML: {error}") from None
+    defaults = data.get("defaults", {})
+    unknown = set(data) - {"defaults", "check"}
+    if unknown:
+        raise SuiteError(f"suite {path}: unknown table(s) {', '.join(sorted(unknown))}; a "
+                         f"suite has [defaults] and [[check]]")
+    if not isinstance(defaults, dict) or set(defaults) - (_FIELDS | {"first_seed"}):
+        raise SuiteError(f"suite {path}: [defaults] may set {', '.join(sorted(_FIELDS))}, "
+                         f"first_seed")
+    first_seed = defaults.pop("first_seed", 0)
+    problem = seed_problem(first_seed)
+    if problem is not None:
+        raise SuiteError(f"suite {path}: [defaults] first_seed {problem}")
+    raw = data.get("check", [])
+    if not isinstance(raw, list) or not raw:
+        raise SuiteError(f"suite {path}: no [[check]] tables")
+    checks, names = [], set()
+    for index, entry in enumerate(raw):
+        label = f"suite {path}: check {entry.get('name', f'#{index + 1}')!r}"
+        check = _check(label, {**defaults, **entry})
+        if check.name in names:
+            raise SuiteError(f"{label}: the name is used twice")
+        names.add(check.name)
+        checks.append(check)
+    return Suite(name=path.stem, path=path, checks=tuple(checks), first_seed=first_seed)
+
+
+def _check(label: str, entry: dict[str, Any]) -> Check:
+    unknown = set(entry) - _FIELDS
+    if unknown:
+        raise SuiteError(f"{label}: unknown field {sorted(unknown)[0]!r}; fields: "
+                         f"{', '.join(sorted(_FIELDS))}")
+    for field in _REQUIRED:
+        if field not in entry:
+            raise SuiteError(f"{label}: field {field!r} is missing")
+    if entry["scenario"] not in scenarios.names():
+        raise SuiteError(f"{label}: field 'scenario': unknown scenario {entry['scenario']!r}; "
+                         f"known: {', '.join(scenarios.names())}")
+    if entry["metric"] not in METRICS:
+        raise SuiteError(f"{label}: field 'metric': unknown metric {entry['metric']!r}; "
+                         f"known: {', '.join(METRICS)}")
+    if entry["statistic"] not in STATISTICS:
+        raise SuiteError(f"{label}: field 'statistic': {entry['statistic']!r} is not one of "
+                         f"{', '.join(STATISTICS)}")
+    if entry["comparator"] not in COMPARATORS:
+        raise SuiteError(f"{label}: field 'comparator': {entry['comparator']!r} is not one of "
+                         f"{', '.join(COMPARATORS)}")
+    threshold = entry["threshold"]
+    if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) \
+            or not math.isfinite(threshold):
+        raise SuiteError(f"{label}: field 'threshold': expected a finite number, got "
+                         f"{threshold!r}")
+    seeds = entry["seeds"]
+    if count_problem(seeds) is not None:
+        raise SuiteError(f"{label}: field 'seeds': expected an integer >= 1, got {seeds!r}")
+    if not str(entry["name"]).strip():
+        raise SuiteError(f"{label}: field 'name': a check needs a name (what it claims)")
+    radius = entry.get("radius")
+    if entry["statistic"] == "rate" and (isinstance(radius, bool)
+                                         or not isinstance(radius, (int, float))
+                                         or not math.isfinite(radius) or radius <= 0):
+        raise SuiteError(f"{label}: field 'radius': statistic 'rate' needs a radius in m > 0, "
+                         f"got {radius!r}")
+    if not isinstance(entry.get("hard", False), bool):
+        raise SuiteError(f"{label}: field 'hard': expected true or false, got "
+                         f"{entry['hard']!r}")
+    if entry["statistic"] == "paired" and entry.get("against") == entry.get("controller",
+                                                                            UNDER_TEST):
+        raise SuiteError(f"{label}: field 'against': a paired check compares two different "
+                         f"controllers, got {entry['against']!r} against itself")
+    if entry["statistic"] == "paired" and not isinstance(entry.get("against"), str):
+        raise SuiteError(f"{label}: field 'against': statistic 'paired' needs the controller "
+                         f"to compare with")
+    overrides = entry.get("overrides", [])
+    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
+        raise SuiteError(f"{label}: field 'overrides': expected a list of \"KEY=VALUE\" strings")
+    sim = entry.get("sim", "mujoco")
+    if sim not in scenarios.PLANTS:
+        raise SuiteError(f"{label}: field 'sim': {sim!r} is not one of "
+                         f"{', '.join(scenarios.PLANTS)}")
+    check = Check(name=str(entry["name"]), scenario=entry["scenario"], metric=entry["metric"],
+                  statistic=entry["statistic"], comparator=entry["comparator"],
+                  threshold=float(threshold), seeds=seeds, overrides=tuple(overrides),
+                  controller=str(entry.get("controller", UNDER_TEST)),
+                  radius=None if entry.get("radius") is None else float(entry["radius"]),
+                  against=entry.get("against"), hard=bool(entry.get("hard", False)), sim=sim)
+    try:  # the overrides and controllers must resolve now, before any episode runs
+        for controller in controllers_of(check, DEFAULT_CONTROLLER):
+            configuration_of(check, controller)
+            if controller not in scenarios.BUILTIN_CONTROLLERS:
+                from harness.experiment import load_factory
+
+                load_factory(controller)  # a module that cannot be imported: bad input
+    except ValueError as error:
+        raise SuiteError(f"{label}: {error}") from None
+    return check
+
+
+def controllers_of(check: Check, under_test: str) -> list[str]:
+    """The controller(s) a check runs: its own, and for "paired" the one it is compared with."""
+    own = under_test if check.controller == UNDER_TEST else check.controller
+    if check.statistic == "paired":
+        return [own, under_test if check.against == UNDER_TEST else check.against]
+    return [own]
+
+
+def configuration_of(check: Check, controller: str) -> Configuration:
+    (configuration,) = configurations([check.scenario], overrides=check.overrides,
+                                      sim=check.sim, controller=controller)
+    return configuration

@@ -1,0 +1,173 @@
+"""Judging: rows + check -> Verdict, a pure function (no episode runs here).
+
+A check's statistic comes with its 95 % confidence interval from harness.stats, and the verdict
+is a function of that interval and the threshold: PASS when the whole interval is on the good
+side, FAIL when it is wholly on the bad side, INCONCLUSIVE otherwise. A hard check FAILs on a
+single episode beyond the threshold, and every check FAILs on a broken episode (harness.stats.
+broken): such an episode has no value to average away.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from harness import stats
+from harness.campaign import Configuration
+from harness.validate.suite import Check
+
+PASS, FAIL, INCONCLUSIVE = "PASS", "FAIL", "INCONCLUSIVE"
+WORST = 3
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """A check judged.
+
+    Attributes:
+      check: what was claimed.
+      controller: the controller the check ran (after the one under test is named).
+      verdict: PASS, FAIL or INCONCLUSIVE.
+      value: the statistic (None when there is nothing to compute it from).
+      ci: its 95 % interval, or None (hard checks judge every episode instead).
+      n: episodes judged.
+      reason: one line saying why, with the numbers.
+      worst: the seeds that broke it or came closest: {seed, value, why, command}.
+      seeds_hint: for INCONCLUSIVE, about how many seeds would likely decide it (None when
+        more seeds would not: the statistic sits on the threshold).
+    """
+
+    check: Check
+    controller: str
+    verdict: str
+    value: float | None
+    ci: tuple[float, float] | None
+    n: int
+    reason: str
+    worst: tuple[dict, ...] = ()
+    seeds_hint: int | None = None
+
+    def to_dict(self) -> dict:
+        check = dataclasses.asdict(self.check)
+        check["overrides"] = list(check["overrides"])
+        return {**check, "controller": self.controller, "verdict": self.verdict,
+                "value": self.value, "ci": None if self.ci is None else list(self.ci),
+                "n": self.n, "reason": self.reason, "worst": list(self.worst),
+                "seeds_hint": self.seeds_hint}
+
+
+def _holds(value: float, comparator: str, threshold: float) -> bool:
+    return {"<": value < threshold, "<=": value <= threshold, ">": value > threshold,
+            ">=": value >= threshold}[comparator]
+
+
+def judge_interval(value: float | None, ci: tuple[float, float] | None, comparator: str,
+                   threshold: float) -> str:
+    """PASS when the whole interval satisfies `comparator threshold`, FAIL when none of it
+    does, INCONCLUSIVE otherwise (and when there is no interval)."""
+    if value is None or ci is None:
+        return INCONCLUSIVE
+    low, high = ci
+    if _holds(low, comparator, threshold) and _holds(high, comparator, threshold):
+        return PASS
+    if not _holds(low, comparator, threshold) and not _holds(high, comparator, threshold):
+        return FAIL
+    return INCONCLUSIVE
+
+
+def seeds_to_decide(n: int, value: float, ci: tuple[float, float], threshold: float) -> int | None:
+    """Seeds at which the interval would likely clear the threshold: its reach toward the
+    threshold shrinks as 1 / sqrt(n), so it clears |value - threshold| at n (reach / gap)^2."""
+    gap = abs(value - threshold)
+    # The half of the interval that reaches across the threshold: bootstrap intervals of a
+    # skewed statistic are not symmetric.
+    half = ci[1] - value if threshold > value else value - ci[0]
+    if gap == 0 or not math.isfinite(half):
+        return None
+    return max(n + 1, math.ceil(n * (half / gap) ** 2 * 1.1))
+
+
+def _rows(table: pa.Table, configuration: Configuration, seeds: range) -> pa.Table:
+    mask = pc.and_(pc.equal(table.column("config_hash"), configuration.config_hash),
+                   pc.and_(pc.greater_equal(table.column("seed"), seeds.start),
+                           pc.less(table.column("seed"), seeds.stop)))
+    return table.filter(mask).sort_by("seed")
+
+
+def judge(check: Check, table: pa.Table, configuration: Configuration, seeds: range,
+          against: Configuration | None = None) -> Verdict:
+    """The verdict of one check on the campaign rows (a function of rows and check only)."""
+    rows = _rows(table, configuration, seeds)
+    controller = configuration.scenario.controller
+    command = configuration.replay_command
+    broken = stats.broken_seeds(rows)
+    if against is not None:
+        broken += [(s, f"{against.scenario.controller}: {why}")
+                   for s, why in stats.broken_seeds(_rows(table, against, seeds))]
+    if broken:
+        worst = tuple({"seed": s, "value": None, "why": why, "command": command(s)}
+                      for s, why in broken[:WORST])
+        return Verdict(check, controller, FAIL, None, None, rows.num_rows,
+                       f"{len(broken)} episode(s) raised or diverged (first: seed "
+                       f"{broken[0][0]}, {broken[0][1]})", worst)
+    values = stats.column(rows, check.metric)
+    seed_list = rows.column("seed").to_pylist()
+    if check.statistic == "paired":
+        other = stats.column(_rows(table, against, seeds), check.metric)
+        values = values - other
+    n = int(np.count_nonzero(np.isfinite(values)))
+    if n == 0:
+        return Verdict(check, controller, INCONCLUSIVE, None, None, 0,
+                       f"no episode reported {check.metric}")
+    bad_first = check.comparator in ("<", "<=")  # large values are the bad ones
+    order = np.argsort(-values if bad_first else values, kind="stable")
+    if check.is_hard:
+        beyond = [i for i in order if not _holds(values[i], check.comparator, check.threshold)]
+        worst_value = float(values[order[0]])
+        if beyond:
+            worst = tuple({"seed": seed_list[i], "value": float(values[i]),
+                           "why": f"{check.metric} {values[i]:.4g}",
+                           "command": command(seed_list[i])} for i in beyond[:WORST])
+            return Verdict(check, controller, FAIL, worst_value, None, n,
+                           f"{len(beyond)} of {n} episodes have {check.metric} "
+                           f"{'above' if bad_first else 'below'} {check.threshold:g} (worst "
+                           f"{worst_value:.4g}, seed {seed_list[order[0]]})", worst)
+        return Verdict(check, controller, PASS, worst_value, None, n,
+                       f"every one of {n} episodes has {check.metric} {check.comparator} "
+                       f"{check.threshold:g} (worst {worst_value:.4g})")
+    estimate = _estimate(check, values)
+    verdict = judge_interval(estimate.value, estimate.ci, check.comparator, check.threshold)
+    worst = tuple({"seed": seed_list[i], "value": float(values[i]),
+                   "why": f"{'difference' if against is not None else check.metric} "
+                          f"{values[i]:.4g}", "command": command(seed_list[i])}
+                  for i in order[:WORST]) if verdict != PASS else ()
+    hint = None
+    if verdict == INCONCLUSIVE and estimate.ci is not None:
+        hint = seeds_to_decide(n, estimate.value, estimate.ci, check.threshold)
+    ci_text = ("no interval" if estimate.ci is None else
+               f"95 % CI [{estimate.ci[0]:.4g}, {estimate.ci[1]:.4g}]")
+    reason = (f"{check.statistic} {estimate.value:.4g} ({ci_text}) against "
+              f"{check.comparator} {check.threshold:g} over {n} seeds")
+    if hint is not None:
+        reason += f"; ~{hint} seeds would likely decide it"
+    return Verdict(check, controller, verdict, estimate.value, estimate.ci, n, reason, worst,
+                   hint)
+
+
+def _estimate(check: Check, values: np.ndarray) -> stats.Estimate:
+    values = values[np.isfinite(values)]
+    if check.statistic in ("median", "paired"):
+        return stats.median(values)
+    if check.statistic == "p90":
+        return stats.percentile(values, 90)
+    if check.statistic == "p99":
+        return stats.percentile(values, 99)
+    if check.statistic == "mean":
+        return stats.bootstrap(values, np.mean)
+    # "rate": the share within the radius, Wilson's interval.
+    return stats.rate(int(np.count_nonzero(values <= check.radius)), len(values))

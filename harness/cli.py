@@ -1,90 +1,52 @@
-"""python -m harness: list, show, run and compare scenarios.
+"""python -m harness: parses the command line, dispatches, and maps errors to exit codes.
 
-Errors in what the user typed are one line on stderr and exit code 2, never a traceback.
+Each command's work and printed text live with the command (harness.commands, and the
+campaign and validate packages). Errors in what the user typed are one line on stderr and exit
+code 2, never a traceback.
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
-import json
-import os
-import re
-import stat
 import sys
-from pathlib import Path
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
 from controllers.trajectory import TrajectoryError
-from harness import budget, scenarios
+from harness import scenarios
 from harness.campaign.command import command as campaign_command
-from harness.conformance import DEFAULT_TOLERANCE, check_model
-from harness.conformance import report_text as conformance_text
-from harness.errors import UsageError
-from harness.experiment import Run, build_plant, prepare, run_name, run_scenario, run_seed
-from harness.files import OutputError, check_writable, json_ready, make_directory, write_text
-from harness.metrics import report
-from harness.plot import require_matplotlib, write_figure
-from harness.record import show_live, write_recording
-from harness.runner import ControllerError
+from harness.campaign.configs import PROG
+from harness.commands.check_model import command_check_model
+from harness.commands.outputs import Outputs
+from harness.commands.run import command_compare, command_run
+from harness.commands.scenarios import command_list, command_show
+from harness.conformance import DEFAULT_TOLERANCE
+from harness.errors import ControllerError, UsageError
+from harness.seeds import seed_problem
 from harness.validate.command import command as validate_command
 
-PROG = "python -m harness"
-RECORDINGS_DIR = "recordings"
-
-
-class _Outputs:
-    """The files a command means to write, so that an error or Ctrl-C can say which it wrote.
-
-    A regular file counts as written when a new file is under its name (every write renames a
-    new file into place, so the identity changes exactly then); a device or FIFO once its
-    write returned.
-    """
-
-    def __init__(self):
-        self._planned: dict[str, tuple | None] = {}
-        self._through: set[str] = set()
-
-    def plan(self, path: str | os.PathLike) -> None:
-        self._planned.setdefault(str(path), _identity(path))
-
-    def wrote(self, path: str | os.PathLike) -> None:
-        self._through.add(str(path))
-
-    def _written(self, path: str) -> bool:
-        now = _identity(path)
-        return path in self._through or (now is not None and now[0] and
-                                         now != self._planned[path])
-
-    def report(self) -> str:
-        """'wrote A; not written: B', or '' when the command meant to write nothing."""
-        written = [p for p in self._planned if self._written(p)]
-        missing = [p for p in self._planned if p not in written]
-        parts = [f"wrote {', '.join(written)}"] if written else []
-        if missing:
-            parts.append(f"not written: {', '.join(missing)}")
-        return "; ".join(parts)
-
-
-def _identity(path) -> tuple | None:
-    """(is regular, device, inode, mtime, size), or None when there is nothing there."""
-    try:
-        st = os.stat(path)
-    except (OSError, ValueError):
-        return None
-    return (stat.S_ISREG(st.st_mode), st.st_dev, st.st_ino, st.st_mtime_ns, st.st_size)
+# What each error is to the user, in one table: the first row whose types match wins.
+# ValueError covers every refusal of bad input (OutputError, BudgetError, SuiteError,
+# ParameterError, the plant's ModelError); FileNotFoundError is said as its own message, any
+# other OSError (the file system refused something no check foresaw) as "file: reason".
+ERRORS: tuple[tuple[tuple[type[BaseException], ...], str, int], ...] = (
+    ((UsageError, ValueError, FileNotFoundError, TrajectoryError), "error", 2),
+    ((ControllerError,), "controller error", 1),
+    ((OSError,), "error", 2),
+)
+INTERRUPTED = 130
 
 
 def _seed(text: str) -> int:
-    """--seed: numpy's SeedSequence takes integers >= 0 only; said here, before any planning."""
+    """--seed, checked by harness.seeds before any planning."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"invalid int value: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {value}")
+    problem = seed_problem(value)
+    if problem is not None:
+        raise argparse.ArgumentTypeError(problem)
     return value
 
 
@@ -103,41 +65,21 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see {self.prog} --help)")
 
 
+
 def _parser() -> argparse.ArgumentParser:
     parser = _Parser(prog=PROG, description="Physics-backed validation of the free-flyer's "
                      "trajectory optimiser and MPC.")
     commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
 
     commands.add_parser("list", help="list the scenarios")
-
-    def scenario_options(p, *, several=False):
-        if several:
-            p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
-        else:
-            p.add_argument("scenario", metavar="SCENARIO")
-        p.add_argument("--sim", choices=scenarios.PLANTS, help="plant (default: the scenario's)")
-        p.add_argument("--controller", metavar="NAME|MODULE:FACTORY",
-                       help="controller: a built-in name or your own factory by import path")
-        p.add_argument("--set", dest="overrides", action="append", default=[],
-                       metavar="KEY=VALUE", help="override a config key, e.g. task.a_max=3 "
-                       "(repeatable; `show` lists the keys)")
-
-    def recording_options(p):
-        where = p.add_mutually_exclusive_group()
-        where.add_argument("--record", metavar="PATH", help="where to write the Rerun "
-                           "recording (default recordings/<scenario>-<sim>-seed<N>.rrd)")
-        where.add_argument("--no-record", action="store_true", help="write no recording")
-        p.add_argument("--spawn", action="store_true", help="also stream to a live Rerun "
-                       "viewer, when one can be started")
-
     show = commands.add_parser("show", help="print a scenario's resolved configuration")
-    scenario_options(show)
+    _scenario_options(show)
 
     run = commands.add_parser("run", help="run one scenario and print a summary")
-    scenario_options(run)
+    _scenario_options(run)
     run.add_argument("--seed", type=_seed, default=0, help="wind seed (default 0)")
     run.add_argument("--json", metavar="PATH", help="write the result as JSON")
-    recording_options(run)
+    _recording_options(run)
     run.add_argument("--png", metavar="DIR", help="also write the trajectory and control panels "
                      "as a PNG in DIR (needs matplotlib: pip install -e '.[plot]')")
     run.add_argument("--strict", action="store_true", help="exit 1 if any solver failed "
@@ -147,14 +89,50 @@ def _parser() -> argparse.ArgumentParser:
 
     compare = commands.add_parser("compare", help="run scenarios on the same wind seed and "
                                   "print them side by side")
-    scenario_options(compare, several=True)
+    _scenario_options(compare, several=True)
     compare.add_argument("--seed", type=_seed, default=0, help="wind seed (default 0)")
-    recording_options(compare)
+    _recording_options(compare)
 
     campaign = commands.add_parser(
         "campaign", help="run scenarios (and sweeps of config keys) on many wind seeds in "
         "parallel; print medians, success rates and paired comparisons with 95%% intervals")
-    scenario_options(campaign, several=True)
+    _add_campaign(campaign)
+
+    check_suite = commands.add_parser(
+        "validate", help="run a suite of statistical checks on a controller and say PASS, FAIL "
+        "or INCONCLUSIVE for each (exit 1 if any FAILs)")
+    _add_validate(check_suite)
+
+    check = commands.add_parser("check-model", help="is an MJCF plant the planning model? "
+                                "Linearise one control interval and compare with (A_d, B_d)")
+    _add_check_model(check)
+    return parser
+
+
+def _scenario_options(p, *, several=False):
+    if several:
+        p.add_argument("scenarios", nargs="+", metavar="SCENARIO")
+    else:
+        p.add_argument("scenario", metavar="SCENARIO")
+    p.add_argument("--sim", choices=scenarios.PLANTS, help="plant (default: the scenario's)")
+    p.add_argument("--controller", metavar="NAME|MODULE:FACTORY",
+                   help="controller: a built-in name or your own factory by import path")
+    p.add_argument("--set", dest="overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="override a config key, e.g. task.a_max=3 "
+                   "(repeatable; `show` lists the keys)")
+
+
+def _recording_options(p):
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--record", metavar="PATH", help="where to write the Rerun "
+                       "recording (default recordings/<scenario>-<sim>-seed<N>.rrd)")
+    where.add_argument("--no-record", action="store_true", help="write no recording")
+    p.add_argument("--spawn", action="store_true", help="also stream to a live Rerun "
+                   "viewer, when one can be started")
+
+
+def _add_campaign(campaign) -> None:
+    _scenario_options(campaign, several=True)
     campaign.add_argument("--seeds", type=int, required=True, metavar="N",
                           help="wind seeds per configuration: S .. S+N-1, the same for all")
     campaign.add_argument("--first-seed", type=int, default=0, metavar="S",
@@ -181,9 +159,8 @@ def _parser() -> argparse.ArgumentParser:
     campaign.add_argument("--json", metavar="PATH", help="also write the summary here")
     campaign.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
-    check_suite = commands.add_parser(
-        "validate", help="run a suite of statistical checks on a controller and say PASS, FAIL "
-        "or INCONCLUSIVE for each (exit 1 if any FAILs)")
+
+def _add_validate(check_suite) -> None:
     check_suite.add_argument("suite", nargs="?", metavar="SUITE.toml",
                              help="the checks (default: the shipped suite of the report's "
                              "claims and the physics scenarios)")
@@ -202,8 +179,8 @@ def _parser() -> argparse.ArgumentParser:
                              "when run again); default: a temporary directory")
     check_suite.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
-    check = commands.add_parser("check-model", help="is an MJCF plant the planning model? "
-                                "Linearise one control interval and compare with (A_d, B_d)")
+
+def _add_check_model(check) -> None:
     check.add_argument("mjcf", nargs="?", metavar="MJCF",
                        help="model file (default: the scenario's, models/point_mass.xml)")
     check.add_argument("--scenario", default="lqr-nominal",
@@ -216,161 +193,6 @@ def _parser() -> argparse.ArgumentParser:
                        "(default: several points, at rest and moving)")
     check.add_argument("--control", metavar="[UX,UY]", help="with --state: the held control "
                        "(default [0, 0])")
-    return parser
-
-
-def _resolve(name: str, args) -> scenarios.Scenario:
-    scenario = scenarios.with_overrides(scenarios.get(name), args.overrides)
-    if args.sim:
-        scenario = scenarios.with_overrides(scenario, [f"sim.plant={args.sim}"])
-    if args.controller:
-        scenario = scenarios.with_overrides(scenario, [f"controller={args.controller}"])
-    return scenario
-
-
-_NUMBER_LIST = re.compile(r"\[\s*([-+0-9.eE]+(?:,\s*[-+0-9.eE]+)*)\s*\]")
-
-
-def _json_text(data) -> str:
-    """Indented JSON with each innermost list of numbers on one line (matrices read as rows).
-
-    JSON has no Infinity or NaN: such a value is written as null and named, with what it was,
-    under "non_finite" (e.g. {"realised_cost": "inf"}), so a reader can tell null from absent.
-    """
-    def one_line(match):
-        return "[" + ", ".join(n.strip() for n in match.group(1).split(",")) + "]"
-
-    data, replaced = json_ready(data)
-    if replaced:
-        data = {**data, "non_finite": replaced}
-    return _NUMBER_LIST.sub(one_line, json.dumps(data, indent=2, allow_nan=False)) + "\n"
-
-
-def _cmd_list(args) -> int:
-    width = max(map(len, scenarios.names()))
-    for name in scenarios.names():
-        print(f"{name:<{width}}  {scenarios.get(name).description}")
-    return 0
-
-
-def _cmd_show(args) -> int:
-    scenario = _resolve(args.scenario, args)
-    print(_json_text(scenario.to_dict()), end="")
-    print(f"# settable with --set: {', '.join(scenarios.settable_keys(scenario))}")
-    return 0
-
-
-def _recording_target(args, default_name: str) -> Path | None:
-    """The .rrd to write, checked writable now, before any episode runs."""
-    if args.no_record:
-        return None
-    if args.record is not None:
-        path = check_writable(args.record, label="--record")
-    else:
-        make_directory(RECORDINGS_DIR, label="the recordings directory")
-        path = check_writable(Path(RECORDINGS_DIR) / default_name, label="the recording")
-    args.outputs.plan(path)
-    return path
-
-
-def _distinct_outputs(**paths) -> None:
-    """Two options naming one file would silently overwrite one result with the other."""
-    seen: dict[str, str] = {}
-    for option, path in paths.items():
-        if path is None:
-            continue
-        key = os.path.realpath(path)
-        if key in seen and not key.startswith("/dev/"):
-            raise UsageError(f"{seen[key]} and {option} name the same file {path}; "
-                             f"give each its own")
-        seen[key] = option
-
-
-def _write_recording(path: Path | None, runs: list[Run], args) -> None:
-    spawn, outputs = args.spawn, args.outputs
-    if spawn and not _have_display():
-        print("--spawn: no display here to start a viewer on; open the file instead",
-              file=sys.stderr)
-        spawn = False
-    if path is not None:
-        write_recording(path, runs, label="--record" if args.record is not None else None)
-        outputs.wrote(path)
-        print(f"wrote {path}  (open it with: rerun {path})")
-    if spawn:
-        try:
-            show_live(runs)
-        except RuntimeError as error:
-            print(f"--spawn: no live viewer: {' '.join(str(error).split())}", file=sys.stderr)
-
-
-def _have_display() -> bool:
-    return sys.platform in ("darwin", "win32") or bool(
-        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
-
-
-def _cmd_run(args) -> int:
-    scenario = _resolve(args.scenario, args)
-    seed, name = args.seed, run_name(scenario, args.seed)
-    found = budget.check(scenario, twin=args.twin, record=not args.no_record)
-    if args.json is not None:
-        check_writable(args.json, label="--json")
-        args.outputs.plan(args.json)
-    record_path = _recording_target(args, f"{name}.rrd")
-    figure = None
-    if args.png is not None:
-        directory = make_directory(args.png, label="--png directory", parents=True)
-        figure = check_writable(directory / f"{name}.png", label="--png")
-        require_matplotlib()  # a missing matplotlib is reported now, not after the run
-        args.outputs.plan(figure)
-    _distinct_outputs(**{"--json": args.json, "--record": record_path, "--png": figure})
-    result = _run(scenario, seed, found, twin=args.twin)
-    data = report(result)
-    print(_summary_text(result, data))
-    if args.json is not None:
-        write_text(args.json, _json_text(data), label="--json")
-        args.outputs.wrote(args.json)
-        print(f"wrote {args.json}")
-    _write_recording(record_path, [result], args)
-    if figure is not None:
-        print(f"wrote {write_figure(result, figure)}")
-        args.outputs.wrote(figure)
-    if data["diverged"]:
-        where = data["diverged"]
-        print(f"{PROG}: the simulation diverged at t={where['time']:.3f} s (physics step "
-              f"{where['physics_step']}): {where['reason']}", file=sys.stderr)
-        return 1
-    if args.strict and (data["solver_failures"] or data["bound_violation_steps"]):
-        print(f"{PROG}: --strict: {data['solver_failures']} solver failures, "
-              f"{data['bound_violation_steps']} physics steps over the norm bound",
-              file=sys.stderr)
-        return 1
-    return 0
-
-
-def _run(scenario: scenarios.Scenario, seed: int, found: budget.Estimate, *,
-         twin: bool = False) -> Run:
-    """run_scenario, saying first what a long run will cost and showing its progress."""
-    if found.total_seconds < budget.ANNOUNCE_AFTER:
-        return run_scenario(scenario, seed=seed, twin=twin)
-    print(f"{PROG}: {scenario.name}: {budget.describe(found)}", file=sys.stderr, flush=True)
-    setup = prepare(scenario)
-    with budget.Progress(found.physics_steps) as progress:
-        setup = dataclasses.replace(setup, plant=budget.ProgressPlant(setup.plant, progress))
-        return run_seed(setup, seed, twin=twin)
-
-
-def _cmd_compare(args) -> int:
-    if len(set(args.scenarios)) != len(args.scenarios):
-        raise UsageError(f"compare needs distinct scenarios, got {' '.join(args.scenarios)}")
-    resolved = [_resolve(name, args) for name in args.scenarios]
-    found = [budget.check(scenario, record=not args.no_record) for scenario in resolved]
-    record_path = _recording_target(
-        args, f"compare-{'-'.join(args.scenarios)}-seed{args.seed}.rrd")
-    runs = [_run(scenario, args.seed, estimate)
-            for scenario, estimate in zip(resolved, found, strict=True)]
-    print(_comparison_table(runs, [report(r) for r in runs]))
-    _write_recording(record_path, runs, args)
-    return 0
 
 
 def _cmd_campaign(args) -> int:
@@ -388,155 +210,21 @@ def _cmd_validate(args) -> int:
                             json_path=args.json, out=args.out, quiet=args.quiet)
 
 
-def _cmd_check_model(args) -> int:
-    scenario = scenarios.with_overrides(scenarios.get(args.scenario), args.overrides)
-    if args.mjcf:
-        scenario = scenarios.with_overrides(scenario, [f"sim.model={args.mjcf}"])
-    scenario = dataclasses.replace(scenario, sim=dataclasses.replace(scenario.sim,
-                                                                     plant="mujoco"))
-    sim, task = scenario.sim, scenario.task
-    if args.control is not None and args.state is None:
-        raise UsageError("--control needs --state: the operating point is both")
-    points = None
-    if args.state is not None:
-        points = [(_json_vector("--state", args.state, 4),
-                   np.zeros(2) if args.control is None else
-                   _json_vector("--control", args.control, 2))]
-    plant = build_plant(scenario)
-    if scenario.wind.gusts == "air":  # the steady part of the air blows at every point
-        plant.model.opt.wind[:2] = scenario.wind.mean
-    result = check_model(plant, task, tolerance=args.tol, points=points)
-    print(f"{sim.model_path}: {sim.integrator.upper()}, timestep {sim.timestep:g} s, "
-          f"{plant.steps_per_interval} physics steps per dt = {task.dt:g} s, mass {sim.mass:g} kg")
-    print(conformance_text(result))
-    return 0 if result.passed else 1
+COMMANDS = {"list": command_list, "show": command_show, "run": command_run,
+            "compare": command_compare, "campaign": _cmd_campaign,
+            "validate": _cmd_validate, "check-model": command_check_model}
 
 
-def _json_vector(flag: str, text: str, n: int) -> np.ndarray:
-    try:
-        value = np.asarray(json.loads(text), dtype=float)
-    except (json.JSONDecodeError, TypeError, ValueError):
-        value = None
-    if value is None or value.shape != (n,) or not np.all(np.isfinite(value)):
-        raise UsageError(f"{flag} expects a JSON list of {n} finite numbers, got {text!r}")
-    return value
-
-
-def _vector(values) -> str:
-    return "[" + ", ".join(f"{v:+.3f}" for v in values) + "]"
-
-
-def _number(value, spec: str) -> str:
-    return "diverged" if value is None else format(value, spec)
-
-
-def _ms(value) -> str:
-    return "-" if value is None else f"{value:.2f} ms"
-
-
-def _summary_text(result: Run, data: dict) -> str:
-    scenario, episode = result.scenario, result.episode
-    sim = scenario.sim
-    physics = (f"{sim.integrator.upper()} at {1 / sim.timestep:g} Hz" if sim.plant == "mujoco"
-               else f"exact ZOH, sampled at {1 / sim.timestep:g} Hz")
-    duration = episode.physics_times[-1]
-    violation = ("none" if data["bound_violation_steps"] == 0 else
-                 f"{data['bound_violation_steps']} physics steps over, by up to "
-                 f"{data['control_bound_violation']:.3g}")
-    twin = data.get("twin")
-    plan = data["plan"]
-    act = data["act_ms"]
-    solve = data["solve_ms"]
-    rows = [
-        ("plan", f"{plan['status']}, objective {plan['objective']:.2f}, "
-                 f"{plan['solve_ms']:.1f} ms" if plan["objective"] is not None else
-         f"none: {plan['error']}; the controller runs without a reference plan"),
-    ]
-    if data["diverged"]:
-        where = data["diverged"]
-        rows.append(("DIVERGED", f"at t={where['time']:.3f} s (physics step "
-                                 f"{where['physics_step']}, control step "
-                                 f"{where['control_step']}): {where['reason']}; no final "
-                                 f"state is scored"))
-    else:
-        rows += [
-            ("final state", f"{_vector(data['final_state'])}  (goal "
-                            f"{_vector(scenario.task.x_goal)})"),
-            ("final position error", f"{data['final_position_error']:.4g} m"),
-            ("final state error", f"{data['final_state_error']:.4g}"),
-        ]
-    rows.append(("max ||u||", f"{data['max_control_norm']:.4f} (a_max {scenario.task.a_max:g});"
-                              f" bound violations: {violation}"))
-    if data["realised_cost"] is not None:
-        rows.append(("realised cost", f"{data['realised_cost']:.2f} (eq. 8 on the executed "
-                                      f"path)"))
-    rows += [
-        ("controller time per call", f"median {_ms(act['median'])}, p95 {_ms(act['p95'])}, "
-                                     f"max {_ms(act['max'])}"),
-        ("solve time per step", "no per-step solve reported" if solve["median"] is None else
-         f"median {_ms(solve['median'])}, p95 {_ms(solve['p95'])}, max {_ms(solve['max'])}; "
-         f"solver failures {data['solver_failures']}"
-         + (f"; paths {', '.join(f'{k} {v}' for k, v in data['solve_methods'].items() if v)}"
-            if any(data["solve_methods"].values()) else "")),
-        ("model residual", "none: no hold completed before the divergence"
-         if data["model_residual"]["max"] is None else
-         f"max {data['model_residual']['max']:.3g}, rms {data['model_residual']['rms']:.3g} "
-         f"(plant minus ZOH model, per step)"),
-    ]
-    if data["wait_steps"]["max"]:
-        rows.append(("actuator wait", f"median {data['wait_steps']['median']:g}, max "
-                                      f"{data['wait_steps']['max']} physics steps (delay and "
-                                      f"latency)"))
-    if twin and twin["max_state_difference"] is None:
-        rows.append(("twin (MuJoCo - analytic)", "none: a diverged state differs from anything"))
-    elif twin:
-        rows.append(("twin (MuJoCo - analytic)",
-                     f"max {twin['max_state_difference']:.3g}, final "
-                     f"{twin['final_state_difference']:.3g} (state difference norm)"))
-    width = max(len(r[0]) for r in rows)
-    head = (f"{scenario.name}: {scenario.controller} on {sim.plant} ({physics}), seed "
-            f"{result.seed}, {data['steps']} control steps, {duration:.1f} s")
-    return "\n".join([head] + [f"  {k:<{width}}  {v}" for k, v in rows])
-
-
-def _comparison_table(runs: list[Run], reports: list[dict]) -> str:
-    rows = [
-        ("controller", lambda r: r["controller"]),
-        ("plant", lambda r: r["sim"]),
-        ("final position error [m]", lambda r: _number(r["final_position_error"], ".4g")),
-        ("final state error", lambda r: _number(r["final_state_error"], ".4g")),
-        ("max ||u||", lambda r: f"{r['max_control_norm']:.4f}"),
-        ("bound violations", lambda r: str(r["bound_violation_steps"])),
-        ("realised cost", lambda r: _number(r["realised_cost"], ".1f")),
-        ("median solve [ms]", lambda r: _ms(r["solve_ms"]["median"]).removesuffix(" ms")),
-        ("solver failures", lambda r: str(r["solver_failures"])),
-        ("model residual max", lambda r: _number(r["model_residual"]["max"], ".3g")),
-    ]
-    header = [f"seed {runs[0].seed}"] + [r.scenario.name for r in runs]
-    table = [header] + [[label] + [fn(r) for r in reports] for label, fn in rows]
-    widths = [max(len(row[c]) for row in table) for c in range(len(header))]
-    lines = ["  ".join(cell.ljust(w) if c == 0 else cell.rjust(w)
-                       for c, (cell, w) in enumerate(zip(row, widths, strict=True)))
-             for row in table]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
-
-
-COMMANDS = {"list": _cmd_list, "show": _cmd_show, "run": _cmd_run, "compare": _cmd_compare,
-            "campaign": _cmd_campaign, "validate": _cmd_validate,
-            "check-model": _cmd_check_model}
+def _message(error: BaseException) -> str:
+    if isinstance(error, OSError) and not isinstance(error, FileNotFoundError):
+        where = f"{error.filename}: " if error.filename else ""
+        return f"{where}{error.strerror or error}"
+    return str(error)
 
 
 def main(argv: list[str] | None = None) -> int:
     np.set_printoptions(precision=4, suppress=True)
-    outputs = _Outputs()
-
-    def fail(kind: str, error: BaseException | str, code: int) -> int:
-        files = outputs.report()
-        text = " ".join(str(error).split())  # one line, whatever the message held
-        print(f"{PROG}: {kind}: {text}{f' ({files})' if files else ''}", file=sys.stderr)
-        return code
-
+    outputs = Outputs()
     try:
         args = _parser().parse_args(argv)
         args.outputs = outputs
@@ -544,17 +232,16 @@ def main(argv: list[str] | None = None) -> int:
         # time (measured 300 vs 174 us); a run is one thread, campaigns add processes.
         with threadpool_limits(limits=1, user_api="blas"):
             return COMMANDS[args.command](args)
-    except (UsageError, ValueError, FileNotFoundError, OutputError) as error:
-        return fail("error", error, 2)
-    except TrajectoryError as error:
-        return fail("error", error, 2)
-    except ControllerError as error:
-        return fail("controller error", error, 1)
-    except OSError as error:
-        # The file system refused something no check foresaw: still one line, never a trace.
-        where = f"{error.filename}: " if error.filename else ""
-        return fail("error", f"{where}{error.strerror or error}", 2)
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; {outputs.report() or 'no file was written'}",
               file=sys.stderr)
-        return 130
+        return INTERRUPTED
+    except Exception as error:
+        for types, kind, code in ERRORS:
+            if isinstance(error, types):
+                files = outputs.report()
+                text = " ".join(_message(error).split())  # one line, whatever the message held
+                print(f"{PROG}: {kind}: {text}{f' ({files})' if files else ''}",
+                      file=sys.stderr)
+                return code
+        raise

@@ -1,6 +1,7 @@
 """What a seed is, said once: every command, suite and campaign checks seeds here.
 
-numpy's SeedSequence takes integers >= 0 only, and a campaign stores seeds in an int64 column.
+numpy's SeedSequence takes integers >= 0 only, and a campaign stores seeds in an int64 column
+(MAX_SEED).
 """
 
 from __future__ import annotations
@@ -11,11 +12,13 @@ MAX_SEED = 2**63 - 1
 
 
 def seed_problem(value) -> str | None:
-    """Why `value` is not a seed ("must be an integer >= 0, got -1"), or None when it is one."""
+    """Why `value` is not a seed ("must be an integer >= 0, got -1"), or None when it is one.
+
+    Any size: one episode takes any seed numpy does; only a campaign's column bounds them
+    (seed_range).
+    """
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         return f"must be an integer >= 0, got {value!r}"
-    if value > MAX_SEED:
-        return f"must be <= {MAX_SEED} (an int64), got {value}"
     return None
 
 

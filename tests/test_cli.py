@@ -146,7 +146,7 @@ def test_strict_turns_solver_failures_into_exit_1(capsys, tmp_path):
 
 
 def test_the_budget_refuses_before_anything_is_built(capsys, monkeypatch):
-    import harness.cli as cli
+    import harness.commands.run as cli
 
     monkeypatch.setattr(cli, "run_scenario", lambda *a, **k: pytest.fail("episode ran"))
     monkeypatch.setattr(cli, "prepare", lambda *a, **k: pytest.fail("set-up ran"))
@@ -173,7 +173,7 @@ def test_a_long_run_is_announced_and_shows_progress(capsys, monkeypatch, tmp_pat
 
 
 def test_json_has_no_bare_infinity_and_says_what_was_null():
-    from harness.cli import _json_text
+    from harness.files import json_text as _json_text
 
     text = _json_text({"realised_cost": float("inf"), "model_residual": {"max": float("nan")}})
 
@@ -268,7 +268,7 @@ def test_ctrl_c_during_the_episode_exits_130_and_says_nothing_was_written(tmp_pa
 
 
 def test_an_unforeseen_os_error_is_still_one_line(capsys, monkeypatch):
-    import harness.cli as cli
+    import harness.commands.run as cli
 
     def refuse(*args, **kwargs):
         raise PermissionError(13, "Permission denied", "somewhere")

@@ -178,7 +178,7 @@ def test_cli_writes_the_default_recording_and_a_png(tmp_path, monkeypatch, capsy
 
 
 def test_an_unwritable_recording_path_fails_before_the_episode(tmp_path, capsys, monkeypatch):
-    import harness.cli as cli
+    import harness.commands.run as cli
 
     monkeypatch.setattr(cli, "run_scenario", lambda *a, **k: pytest.fail("episode ran"))
     assert main(["run", "mpc-wind", "--record", str(tmp_path / "no" / "x.rrd")]) == 2

@@ -1,0 +1,139 @@
+"""`run` and `compare`: one episode per scenario on one wind seed, its recording, JSON, PNG."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+from pathlib import Path
+
+from harness import budget, scenarios
+from harness.campaign.configs import PROG, resolve
+from harness.commands.summary import comparison_table, summary_text
+from harness.errors import UsageError
+from harness.experiment import Run, prepare, run_name, run_scenario, run_seed
+from harness.files import check_writable, json_text, make_directory, write_text
+from harness.metrics import report
+from harness.plot import require_matplotlib, write_figure
+from harness.record import show_live, write_recording
+
+RECORDINGS_DIR = "recordings"
+
+
+def _resolve(name: str, args) -> scenarios.Scenario:
+    return resolve(name, args.overrides, sim=args.sim, controller=args.controller)
+
+
+def _recording_target(args, default_name: str) -> Path | None:
+    """The .rrd to write, checked writable now, before any episode runs."""
+    if args.no_record:
+        return None
+    if args.record is not None:
+        path = check_writable(args.record, label="--record")
+    else:
+        make_directory(RECORDINGS_DIR, label="the recordings directory")
+        path = check_writable(Path(RECORDINGS_DIR) / default_name, label="the recording")
+    args.outputs.plan(path)
+    return path
+
+
+def _distinct_outputs(**paths) -> None:
+    """Two options naming one file would silently overwrite one result with the other."""
+    seen: dict[str, str] = {}
+    for option, path in paths.items():
+        if path is None:
+            continue
+        key = os.path.realpath(path)
+        if key in seen and not key.startswith("/dev/"):
+            raise UsageError(f"{seen[key]} and {option} name the same file {path}; "
+                             f"give each its own")
+        seen[key] = option
+
+
+def _write_recording(path: Path | None, runs: list[Run], args) -> None:
+    spawn, outputs = args.spawn, args.outputs
+    if spawn and not _have_display():
+        print("--spawn: no display here to start a viewer on; open the file instead",
+              file=sys.stderr)
+        spawn = False
+    if path is not None:
+        write_recording(path, runs, label="--record" if args.record is not None else None)
+        outputs.wrote(path)
+        print(f"wrote {path}  (open it with: rerun {path})")
+    if spawn:
+        try:
+            show_live(runs)
+        except RuntimeError as error:
+            print(f"--spawn: no live viewer: {' '.join(str(error).split())}", file=sys.stderr)
+
+
+def _have_display() -> bool:
+    return sys.platform in ("darwin", "win32") or bool(
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def command_run(args) -> int:
+    scenario = _resolve(args.scenario, args)
+    seed, name = args.seed, run_name(scenario, args.seed)
+    found = budget.check(scenario, twin=args.twin, record=not args.no_record)
+    if args.json is not None:
+        check_writable(args.json, label="--json")
+        args.outputs.plan(args.json)
+    record_path = _recording_target(args, f"{name}.rrd")
+    figure = None
+    if args.png is not None:
+        directory = make_directory(args.png, label="--png directory", parents=True)
+        figure = check_writable(directory / f"{name}.png", label="--png")
+        require_matplotlib()  # a missing matplotlib is reported now, not after the run
+        args.outputs.plan(figure)
+    _distinct_outputs(**{"--json": args.json, "--record": record_path, "--png": figure})
+    result = _run(scenario, seed, found, twin=args.twin)
+    data = report(result)
+    print(summary_text(result, data))
+    if args.json is not None:
+        write_text(args.json, json_text(data, indent=2, number_rows=True), label="--json")
+        args.outputs.wrote(args.json)
+        print(f"wrote {args.json}")
+    _write_recording(record_path, [result], args)
+    if figure is not None:
+        print(f"wrote {write_figure(result, figure)}")
+        args.outputs.wrote(figure)
+    if data["diverged"]:
+        where = data["diverged"]
+        print(f"{PROG}: the simulation diverged at t={where['time']:.3f} s (physics step "
+              f"{where['physics_step']}): {where['reason']}", file=sys.stderr)
+        return 1
+    if args.strict and (data["solver_failures"] or data["bound_violation_steps"]):
+        print(f"{PROG}: --strict: {data['solver_failures']} solver failures, "
+              f"{data['bound_violation_steps']} physics steps over the norm bound",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
+def _run(scenario: scenarios.Scenario, seed: int, found: budget.Estimate, *,
+         twin: bool = False) -> Run:
+    """run_scenario, saying first what a long run will cost and showing its progress."""
+    if found.total_seconds < budget.ANNOUNCE_AFTER:
+        return run_scenario(scenario, seed=seed, twin=twin)
+    print(f"{PROG}: {scenario.name}: {budget.describe(found)}", file=sys.stderr, flush=True)
+    setup = prepare(scenario)
+    with budget.Progress(found.physics_steps) as progress:
+        setup = dataclasses.replace(setup, plant=budget.ProgressPlant(setup.plant, progress))
+        return run_seed(setup, seed, twin=twin)
+
+
+def command_compare(args) -> int:
+    if len(set(args.scenarios)) != len(args.scenarios):
+        raise UsageError(f"compare needs distinct scenarios, got {' '.join(args.scenarios)}")
+    resolved = [_resolve(name, args) for name in args.scenarios]
+    found = [budget.check(scenario, record=not args.no_record) for scenario in resolved]
+    record_path = _recording_target(
+        args, f"compare-{'-'.join(args.scenarios)}-seed{args.seed}.rrd")
+    runs = [_run(scenario, args.seed, estimate)
+            for scenario, estimate in zip(resolved, found, strict=True)]
+    print(comparison_table(runs, [report(r) for r in runs]))
+    _write_recording(record_path, runs, args)
+    return 0
+
+

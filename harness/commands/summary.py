@@ -1,0 +1,101 @@
+"""The text `run` prints (a summary of one episode) and the table `compare` prints."""
+
+from __future__ import annotations
+
+from harness.experiment import Run
+from harness.tables import text_table
+
+
+def _vector(values) -> str:
+    return "[" + ", ".join(f"{v:+.3f}" for v in values) + "]"
+
+
+def _number(value, spec: str) -> str:
+    return "diverged" if value is None else format(value, spec)
+
+
+def _ms(value) -> str:
+    return "-" if value is None else f"{value:.2f} ms"
+
+
+def summary_text(result: Run, data: dict) -> str:
+    scenario, episode = result.scenario, result.episode
+    sim = scenario.sim
+    physics = (f"{sim.integrator.upper()} at {1 / sim.timestep:g} Hz" if sim.plant == "mujoco"
+               else f"exact ZOH, sampled at {1 / sim.timestep:g} Hz")
+    duration = episode.physics_times[-1]
+    violation = ("none" if data["bound_violation_steps"] == 0 else
+                 f"{data['bound_violation_steps']} physics steps over, by up to "
+                 f"{data['control_bound_violation']:.3g}")
+    twin = data.get("twin")
+    plan = data["plan"]
+    act = data["act_ms"]
+    solve = data["solve_ms"]
+    rows = [
+        ("plan", f"{plan['status']}, objective {plan['objective']:.2f}, "
+                 f"{plan['solve_ms']:.1f} ms" if plan["objective"] is not None else
+         f"none: {plan['error']}; the controller runs without a reference plan"),
+    ]
+    if data["diverged"]:
+        where = data["diverged"]
+        rows.append(("DIVERGED", f"at t={where['time']:.3f} s (physics step "
+                                 f"{where['physics_step']}, control step "
+                                 f"{where['control_step']}): {where['reason']}; no final "
+                                 f"state is scored"))
+    else:
+        rows += [
+            ("final state", f"{_vector(data['final_state'])}  (goal "
+                            f"{_vector(scenario.task.x_goal)})"),
+            ("final position error", f"{data['final_position_error']:.4g} m"),
+            ("final state error", f"{data['final_state_error']:.4g}"),
+        ]
+    rows.append(("max ||u||", f"{data['max_control_norm']:.4f} (a_max {scenario.task.a_max:g});"
+                              f" bound violations: {violation}"))
+    if data["realised_cost"] is not None:
+        rows.append(("realised cost", f"{data['realised_cost']:.2f} (eq. 8 on the executed "
+                                      f"path)"))
+    rows += [
+        ("controller time per call", f"median {_ms(act['median'])}, p95 {_ms(act['p95'])}, "
+                                     f"max {_ms(act['max'])}"),
+        ("solve time per step", "no per-step solve reported" if solve["median"] is None else
+         f"median {_ms(solve['median'])}, p95 {_ms(solve['p95'])}, max {_ms(solve['max'])}; "
+         f"solver failures {data['solver_failures']}"
+         + (f"; paths {', '.join(f'{k} {v}' for k, v in data['solve_methods'].items() if v)}"
+            if any(data["solve_methods"].values()) else "")),
+        ("model residual", "none: no hold completed before the divergence"
+         if data["model_residual"]["max"] is None else
+         f"max {data['model_residual']['max']:.3g}, rms {data['model_residual']['rms']:.3g} "
+         f"(plant minus ZOH model, per step)"),
+    ]
+    if data["wait_steps"]["max"]:
+        rows.append(("actuator wait", f"median {data['wait_steps']['median']:g}, max "
+                                      f"{data['wait_steps']['max']} physics steps (delay and "
+                                      f"latency)"))
+    if twin and twin["max_state_difference"] is None:
+        rows.append(("twin (MuJoCo - analytic)", "none: a diverged state differs from anything"))
+    elif twin:
+        rows.append(("twin (MuJoCo - analytic)",
+                     f"max {twin['max_state_difference']:.3g}, final "
+                     f"{twin['final_state_difference']:.3g} (state difference norm)"))
+    width = max(len(r[0]) for r in rows)
+    head = (f"{scenario.name}: {scenario.controller} on {sim.plant} ({physics}), seed "
+            f"{result.seed}, {data['steps']} control steps, {duration:.1f} s")
+    return "\n".join([head] + [f"  {k:<{width}}  {v}" for k, v in rows])
+
+
+def comparison_table(runs: list[Run], reports: list[dict]) -> str:
+    rows = [
+        ("controller", lambda r: r["controller"]),
+        ("plant", lambda r: r["sim"]),
+        ("final position error [m]", lambda r: _number(r["final_position_error"], ".4g")),
+        ("final state error", lambda r: _number(r["final_state_error"], ".4g")),
+        ("max ||u||", lambda r: f"{r['max_control_norm']:.4f}"),
+        ("bound violations", lambda r: str(r["bound_violation_steps"])),
+        ("realised cost", lambda r: _number(r["realised_cost"], ".1f")),
+        ("median solve [ms]", lambda r: _ms(r["solve_ms"]["median"]).removesuffix(" ms")),
+        ("solver failures", lambda r: str(r["solver_failures"])),
+        ("model residual max", lambda r: _number(r["model_residual"]["max"], ".3g")),
+    ]
+    header = [f"seed {runs[0].seed}"] + [r.scenario.name for r in runs]
+    return text_table([header] + [[label] + [fn(r) for r in reports] for label, fn in rows])
+

@@ -142,22 +142,10 @@ def run_episode(controller: Controller, plant: Plant, task: Task, weather: Weath
     if not isinstance(weather, Weather):
         weather = Weather(kicks=np.asarray(weather, dtype=float))
     kicks = weather.kicks
-    n_intervals = len(kicks)
     per_interval = plant.steps_per_interval
-    replan_every = per_interval if replan_every is None else int(replan_every)
-    if replan_every < 1 or per_interval % replan_every:
-        raise ValueError(f"replan_every={replan_every} must divide the {per_interval} physics "
-                         f"steps of one control interval")
-    holds = per_interval // replan_every
-    n_calls = n_intervals * holds
-    n_physics = n_intervals * per_interval
+    replan_every, holds, n_calls, n_physics = _shape(weather, per_interval, replan_every,
+                                                     sensor_noise)
     h = plant.timestep
-    for name in ("gust", "air"):
-        values = getattr(weather, name)
-        if values is not None and values.shape != (n_physics, 2):
-            raise ValueError(f"weather.{name} must be ({n_physics}, 2), got {values.shape}")
-    if sensor_noise is not None and sensor_noise.shape != (n_calls, 4):
-        raise ValueError(f"sensor_noise must be ({n_calls}, 4), got {sensor_noise.shape}")
     immediate = timing.delay_steps == 0 and not timing.measured_latency
 
     states = np.empty((n_calls + 1, 4))
@@ -258,20 +246,9 @@ def run_episode(controller: Controller, plant: Plant, task: Task, weather: Weath
         x = state()
         done = i + 1
     states[done] = x
-
-    # The ideal model's one-hold prediction for every call at once (one matmul, not n).
-    ideal = _propagator(h, task.dt)
-    phi, gamma, impulse = ideal.powers(replan_every)
-    predicted = states[:done] @ phi[-1].T + controls[:done] @ gamma[-1].T
-    ends = (np.arange(done) % holds) == holds - 1
-    predicted[ends] += kicks[np.arange(done)[ends] // holds]
-    if weather.gust is not None:
-        complete = done if divergence is None else done - 1
-        pushes = weather.gust[:complete * replan_every].reshape(complete, replan_every, 2)
-        predicted[:complete] += np.einsum("irc,kic->kr", impulse[::-1], pushes)
-    residual = states[1:done + 1] - predicted
-    if divergence is not None:
-        residual[-1] = np.nan
+    residual = _model_residual(states[:done + 1], controls[:done], weather, h=h, dt=task.dt,
+                               replan_every=replan_every, holds=holds,
+                               diverged=divergence is not None)
     return Episode(
         times=np.arange(done) * replan_every * h,
         states=states[:done + 1],
@@ -293,6 +270,57 @@ def run_episode(controller: Controller, plant: Plant, task: Task, weather: Weath
         replan_every=replan_every,
         divergence=divergence,
     )
+
+
+def _shape(weather: Weather, per_interval: int, replan_every: int | None,
+           sensor_noise: np.ndarray | None) -> tuple[int, int, int, int]:
+    """(replan_every, holds per interval, controller calls, physics steps) of an episode, once
+    its arguments agree with each other.
+
+    Raises:
+      ValueError: replan_every does not divide the interval, or the gusts, air or sensor noise
+        do not have one row per physics step (per call for the noise).
+    """
+    replan_every = per_interval if replan_every is None else int(replan_every)
+    if replan_every < 1 or per_interval % replan_every:
+        raise ValueError(f"replan_every={replan_every} must divide the {per_interval} physics "
+                         f"steps of one control interval")
+    holds = per_interval // replan_every
+    n_calls = len(weather.kicks) * holds
+    n_physics = len(weather.kicks) * per_interval
+    for name in ("gust", "air"):
+        values = getattr(weather, name)
+        if values is not None and values.shape != (n_physics, 2):
+            raise ValueError(f"weather.{name} must be ({n_physics}, 2), got {values.shape}")
+    if sensor_noise is not None and sensor_noise.shape != (n_calls, 4):
+        raise ValueError(f"sensor_noise must be ({n_calls}, 4), got {sensor_noise.shape}")
+    return replan_every, holds, n_calls, n_physics
+
+
+def _model_residual(states: np.ndarray, controls: np.ndarray, weather: Weather, *, h: float,
+                    dt: float, replan_every: int, holds: int, diverged: bool) -> np.ndarray:
+    """(n, 4) plant state after each hold minus the ideal model's one-hold prediction from the
+    same state, control, kicks and force gusts (see Episode.model_residual); NaN for a hold
+    that diverged.
+
+    Args:
+      states: (n + 1, 4) at each call, then the last state; controls: (n, 2).
+      holds: controller calls per control interval (the kicks land after the last).
+    """
+    done = len(controls)
+    # Every call's prediction at once (one matmul, not n).
+    phi, gamma, impulse = _propagator(h, dt).powers(replan_every)
+    predicted = states[:done] @ phi[-1].T + controls @ gamma[-1].T
+    ends = (np.arange(done) % holds) == holds - 1
+    predicted[ends] += weather.kicks[np.arange(done)[ends] // holds]
+    if weather.gust is not None:
+        complete = done - 1 if diverged else done
+        pushes = weather.gust[:complete * replan_every].reshape(complete, replan_every, 2)
+        predicted[:complete] += np.einsum("irc,kic->kr", impulse[::-1], pushes)
+    residual = states[1:done + 1] - predicted
+    if diverged:
+        residual[-1] = np.nan
+    return residual
 
 
 @functools.lru_cache(maxsize=16)

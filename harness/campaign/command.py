@@ -10,7 +10,6 @@ from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from controllers.trajectory import TrajectoryError
-from harness import stats
 from harness.campaign.configs import (
     PROG,
     Configuration,
@@ -97,6 +96,8 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             if not manifest_existed and not any((directory / RESULTS).glob("part-*")):
                 remove_empty(directory)  # e.g. an unreachable scheduler: leave nothing behind
             raise
+    from harness import stats  # as in schedule: not in the workers' preloaded imports
+
     _write_outputs(result, directory, record=record, png=png, json_path=json_path,
                    radius=radius)
     # The numbers are written either way; an episode that raised or diverged is a failure of
@@ -122,6 +123,8 @@ def _prepare_all(configs: Sequence[Configuration]) -> None:
 def _write_outputs(result: CampaignResult, directory: Path, *, record: bool, png: bool,
                    json_path: str | None, radius: float) -> None:
     """The summary (printed, and as JSON), the recording and figures; then what was written."""
+    from harness import stats
+
     text = stats.summary_table(result.summary)
     summary_json = json_text(result.summary)
     write_text(directory / SUMMARY, summary_json)

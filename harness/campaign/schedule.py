@@ -17,7 +17,6 @@ from pathlib import Path
 
 import pyarrow as pa
 
-from harness import stats
 from harness.campaign.configs import Configuration
 from harness.campaign.dataset import (
     FLUSH_ROWS,
@@ -107,6 +106,10 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
       radius: success radius of the summary, m.
       progress: a Progress, or None for none.
     """
+    # Here, not at the top: workers fork from a server that preloads this package, and need
+    # no scipy (harness.stats) to run episodes.
+    from harness import stats
+
     seeds = _as_range(seeds)
     configs = tuple(configs)
     check_size(len(configs), seeds)

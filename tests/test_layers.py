@@ -19,17 +19,19 @@ ALLOWED = {"mujoco": {"harness/plants/mujoco.py", "harness/conformance.py"},
 # The harness's floors, lowest first: a module may import from its own floor or below, never
 # above. Matched by the longest prefix (harness.campaign covers every module of the package).
 FLOORS = (
-    # 0: no harness imports but each other: errors, files, tables, seeds, the wind and the
-    # scenarios (configs are data), the memory budget.
+    # 0: no harness imports but each other: errors, files, tables, seeds, the wind, the memory
+    # budget.
     ("harness.errors", "harness.files", "harness.tables", "harness.seeds", "harness.wind",
-     "harness.scenarios", "harness.budget"),
+     "harness.budget"),
     ("harness.plants",),  # 1: physics
-    ("harness.runner",),  # 2: the closed loop
-    ("harness.experiment", "harness.metrics", "harness.conformance"),  # 3: one episode
-    ("harness.record", "harness.plot", "harness.stats"),  # 4: views and statistics of runs
-    ("harness.campaign",),  # 5: many episodes
-    ("harness.validate",),  # 6: verdicts on campaigns
-    ("harness.commands", "harness.cli", "harness.__main__"),  # 7: the command line
+    # 2: configs are data, with their requirements (which count physics steps per interval).
+    ("harness.scenarios", "harness.requirements"),
+    ("harness.runner", "harness.disturbance"),  # 3: the closed loop; z -> weather of a config
+    ("harness.experiment", "harness.metrics", "harness.conformance"),  # 4: one episode
+    ("harness.record", "harness.plot", "harness.stats"),  # 5: views and statistics of runs
+    ("harness.campaign",),  # 6: many episodes
+    ("harness.validate",),  # 7: verdicts on campaigns
+    ("harness.commands", "harness.cli", "harness.__main__"),  # 8: the command line
 )
 
 # Lines a module or function may have, and the justified exceptions.
@@ -39,6 +41,9 @@ LONG_MODULES = {
     # The scenario table and its config dataclasses; being changed on another branch now:
     # split (configs / the named scenarios) when that lands.
     "harness/scenarios.py",
+    # Landed with 545 lines (f34ca52, STL requirements): parser, checks and the compiled
+    # evaluators; its owner splits it (parse / evaluate) next.
+    "harness/requirements.py",
 }
 LONG_FUNCTIONS = {
     # The closed loop: it runs once per physics step at replan_every=1, so it is one function

@@ -29,7 +29,7 @@ RECORDING = "failure.rrd"
 def _configuration(name, overrides, sim, controller, requires):
     """The scenario as `run` resolves it, with its requirements, as a campaign Configuration
     (the executors' workers cache a Setup per configuration)."""
-    from harness.campaign import Configuration, resolve
+    from harness.campaign.configs import Configuration, resolve
 
     scenario = scenarios.with_requirements(resolve(name, overrides, sim=sim,
                                                    controller=controller), list(requires))
@@ -155,7 +155,7 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
 def _replay(scenario, failure: Failure, weather_path: Path, recording_path: Path | None):
     """Replay the weather file as `run --weather` does (a fresh Setup, the file read back):
     (fails the same way, the metric's value); and record that episode."""
-    from harness.campaign import flatten_metrics
+    from harness.campaign.rows import flatten_metrics
     from harness.experiment import prepare, run_normals
     from harness.metrics import report
 

@@ -59,12 +59,12 @@ def evaluate_chunk(configuration, failure: Failure, Z: np.ndarray, first: int) -
       FailureError: the episode does not report the failure's metric.
       ControllerError: the controller raised.
     """
-    from harness.campaign import _limit_blas, _setup, flatten_metrics
+    from harness.campaign.rows import flatten_metrics, limit_blas, setup_for
     from harness.experiment import run_normals
     from harness.metrics import report
 
-    _limit_blas()
-    setup = _setup(configuration)
+    limit_blas()
+    setup = setup_for(configuration)
     shape = layout(configuration.scenario)
     rows = []
     for offset, z in enumerate(Z):

@@ -287,3 +287,23 @@ def test_mean_cs_keeps_its_guarantee():
         low, high = sq.mean_path(chunk, (0.0, 1.0), looks=looks, grid=200)
         rates.append(_false_rate(low, high, "<=", 2 / 7) * len(chunk))
     assert sum(rates) / sims <= _mc_bound(ALPHA, sims)  # 0.083
+
+
+def test_the_quantile_cs_covers_with_ties():
+    # Poisson(3): F(2) = 0.42, F(3) = 0.65, so the median is 3 and a sample is mostly ties;
+    # the coupling argument of the module docstring says [X_(l), X_(u + 1)] still covers 3 at
+    # every look with probability >= 95 %.
+    rng = np.random.default_rng(12)
+    x = rng.poisson(3.0, size=(SIMS, 300)).astype(float)
+    low, high = sq.quantile_path(x, 0.5, looks=np.arange(10, 301, 10))
+    missed = ((low > 3) | (high < 3)).any(axis=-1)
+    assert missed.mean() <= _mc_bound(ALPHA, SIMS)
+
+
+def test_a_rate_at_its_threshold_ends_inconclusive_at_its_ceiling():
+    rng = np.random.default_rng(13)
+    errors = np.where(rng.random(400) < 0.1, 0.2, 3.0)  # 10 % within 0.5 m, the threshold
+    end = sq.judge("rate", ">=", 0.1, errors, radius=0.5, max_seeds=400,
+                   looks=np.arange(10, 401, 10))
+    assert (end.verdict, end.stopped) == (sq.INCONCLUSIVE, sq.CEILING)
+    assert end.interval[0] < 0.1 < end.interval[1]

@@ -24,6 +24,7 @@ Methods (each a published construction, implemented here; see "Libraries" for wh
   counts s in [l_n, u_n] (an integer interval: log M is convex in s), so with probability
   >= 1 - alpha, for all n, q lies in [X_(l_n), X_(u_n + 1)] (order statistics of the first n,
   -inf / +inf past the ends). By the coupling X_i = F^-1(U_i) this holds with ties too.
+  The upper end is finite from n = 10 (median), 40 (p90), 320 (p99) at alpha = 0.05.
 - Means of a metric with declared bounds [lo, hi]: the hedged betting CS with the predictable
   plug-in bets of Waudby-Smith & Ramdas 2024, JRSS-B 86(1), eqs. (26)-(27) (Theorem 3), on a
   grid of candidate means widened by one grid step each side (conservative). Without declared

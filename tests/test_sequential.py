@@ -307,3 +307,18 @@ def test_a_rate_at_its_threshold_ends_inconclusive_at_its_ceiling():
                    looks=np.arange(10, 401, 10))
     assert (end.verdict, end.stopped) == (sq.INCONCLUSIVE, sq.CEILING)
     assert end.interval[0] < 0.1 < end.interval[1]
+
+
+def test_a_quantile_cs_needs_its_ranks_before_it_has_an_upper_end():
+    # The smallest n with u_n + 1 <= n, computed from scipy's pmfs (the docstring's numbers).
+    for p, first in ((0.5, 10), (0.9, 40), (0.99, 320)):
+        a, b = sq._prior(p)
+
+        def upper_finite(t, p=p, a=a, b=b):
+            s = np.arange(t + 1)
+            log_ratio = stats.betabinom.logpmf(s, t, a, b) - stats.binom.logpmf(s, t, p)
+            return s[log_ratio < math.log(1 / ALPHA)].max() + 1 <= t
+
+        assert upper_finite(first) and not upper_finite(first - 1)
+        _, high = sq.quantile_ranks(p, [first - 1, first])
+        assert high[0] + 1 > first - 1 and high[1] + 1 <= first

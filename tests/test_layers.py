@@ -28,7 +28,8 @@ FLOORS = (
     ("harness.scenarios", "harness.requirements"),
     ("harness.runner", "harness.disturbance"),  # 3: the closed loop; z -> weather of a config
     ("harness.experiment", "harness.metrics", "harness.conformance"),  # 4: one episode
-    ("harness.record", "harness.plot", "harness.stats"),  # 5: views and statistics of runs
+    # 5: views and statistics of runs
+    ("harness.record", "harness.plot", "harness.stats", "harness.sequential"),
     ("harness.campaign",),  # 6: many episodes
     ("harness.search",),  # 7: failure search, on the campaign executors
     ("harness.validate",),  # 8: verdicts on campaigns

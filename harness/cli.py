@@ -23,6 +23,7 @@ from harness.commands.run import command_compare, command_run
 from harness.commands.scenarios import command_list, command_show
 from harness.conformance import DEFAULT_TOLERANCE
 from harness.errors import ControllerError, UsageError
+from harness.search.command import estimate_command, falsify_command
 from harness.seeds import seed_problem
 from harness.validate.command import command as validate_command
 
@@ -77,7 +78,7 @@ def _parser() -> argparse.ArgumentParser:
 
     run = commands.add_parser("run", help="run one scenario and print a summary")
     _scenario_options(run)
-    run.add_argument("--seed", type=_seed, default=0, help="wind seed (default 0)")
+    run.add_argument("--seed", type=_seed, help="wind seed (default 0)")
     run.add_argument("--json", metavar="PATH", help="write the result as JSON")
     _recording_options(run)
     run.add_argument("--png", metavar="DIR", help="also write the trajectory and control panels "
@@ -86,6 +87,8 @@ def _parser() -> argparse.ArgumentParser:
                      "(the fallback acted) or the norm bound was broken during the episode")
     run.add_argument("--twin", action="store_true", help="also run the analytic model on the "
                      "same wind and controller, and report the MuJoCo-minus-analytic difference")
+    run.add_argument("--weather", metavar="FILE.npz", help="run on the disturbance in a "
+                     "weather file (written by falsify) instead of a seed's")
 
     compare = commands.add_parser("compare", help="run scenarios on the same wind seed and "
                                   "print them side by side")
@@ -106,7 +109,38 @@ def _parser() -> argparse.ArgumentParser:
     check = commands.add_parser("check-model", help="is an MJCF plant the planning model? "
                                 "Linearise one control interval and compare with (A_d, B_d)")
     _add_check_model(check)
+    falsify = commands.add_parser("falsify", help="search for the most likely failing wind "
+                                  "(least-norm disturbance z); exit 1 when one is found")
+    _add_search(falsify, budget=1000)
+    falsify.add_argument("--no-record", action="store_true",
+                         help="write no recording of the failing episode")
+    estimate = commands.add_parser("estimate", help="the probability of a (rare) failure "
+                                   "with its 95%% interval, by subset sampling or Monte Carlo")
+    _add_search(estimate, budget=10_000)
+    estimate.add_argument("--method", choices=("subset", "mc"), default="subset",
+                          help="subset sampling (default) or plain Monte Carlo")
+    estimate.add_argument("--level-size", type=int, metavar="N",
+                          help="subset sampling's episodes per level (default budget / 5)")
     return parser
+
+
+def _add_search(p, *, budget: int) -> None:
+    _scenario_options(p)
+    p.add_argument("--fails", required=True, metavar="EXPR",
+                   help="what fails: \"METRIC OP VALUE\" (e.g. \"final_position_error > 3\") "
+                   "or requirement:NAME (robustness < 0); a diverged episode always fails")
+    p.add_argument("--budget", type=int, default=budget, metavar="N",
+                   help=f"episodes at most (default {budget})")
+    p.add_argument("--seed", type=_seed, default=0, help="seed of the search's own random "
+                   "choices (default 0): the same seed, the same result")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="W",
+                       help="worker processes (default: the number of cores)")
+    where.add_argument("--dask", metavar="ADDRESS|local", help="run on Dask, as campaign does")
+    p.add_argument("--out", metavar="DIR", help="where its files go (default "
+                   "recordings/search/<command>-<scenario>)")
+    p.add_argument("--json", metavar="PATH", help="also write the result as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
 def _scenario_options(p, *, several=False):
@@ -120,6 +154,10 @@ def _scenario_options(p, *, several=False):
     p.add_argument("--set", dest="overrides", action="append", default=[],
                    metavar="KEY=VALUE", help="override a config key, e.g. task.a_max=3 "
                    "(repeatable; `show` lists the keys)")
+    p.add_argument("--require", dest="requires", action="append", default=[],
+                   metavar="NAME=FORMULA|NAME", help="judge every episode by an STL "
+                   "requirement, e.g. 'near=always[4,5.1] (dist <= 1)', or a shipped one: "
+                   "bound, arrives, wall (repeatable)")
 
 
 def _recording_options(p):
@@ -199,9 +237,26 @@ def _cmd_campaign(args) -> int:
     return campaign_command(
         names=args.scenarios, seeds=args.seeds, first_seed=args.first_seed, sweeps=args.sweep,
         overrides=args.overrides, sim=args.sim, controller=args.controller,
-        workers=args.workers, dask=args.dask, out=args.out, resume=args.resume,
+        requires=args.requires, workers=args.workers, dask=args.dask, out=args.out,
+        resume=args.resume,
         radius=args.radius, record=not args.no_record, png=args.png, json_path=args.json,
         quiet=args.quiet)
+
+
+def _cmd_falsify(args) -> int:
+    return falsify_command(name=args.scenario, fails=args.fails, overrides=args.overrides,
+                           sim=args.sim, controller=args.controller, requires=args.requires,
+                           budget=args.budget, seed=args.seed, workers=args.workers,
+                           dask=args.dask, out=args.out, json_path=args.json,
+                           record=not args.no_record, quiet=args.quiet)
+
+
+def _cmd_estimate(args) -> int:
+    return estimate_command(name=args.scenario, fails=args.fails, overrides=args.overrides,
+                            sim=args.sim, controller=args.controller, requires=args.requires,
+                            budget=args.budget, method=args.method, seed=args.seed,
+                            level_size=args.level_size, workers=args.workers, dask=args.dask,
+                            out=args.out, json_path=args.json, quiet=args.quiet)
 
 
 def _cmd_validate(args) -> int:
@@ -212,7 +267,8 @@ def _cmd_validate(args) -> int:
 
 COMMANDS = {"list": command_list, "show": command_show, "run": command_run,
             "compare": command_compare, "campaign": _cmd_campaign,
-            "validate": _cmd_validate, "check-model": command_check_model}
+            "validate": _cmd_validate, "check-model": command_check_model,
+            "falsify": _cmd_falsify, "estimate": _cmd_estimate}
 
 
 def _message(error: BaseException) -> str:

@@ -51,7 +51,8 @@ def flags_named(flags: dict[str, str] = FLAGS) -> Iterator[None]:
 
 def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             sweeps: Sequence[str] = (), overrides: Sequence[str] = (), sim: str | None = None,
-            controller: str | None = None, workers: int | None = None, dask: str | None = None,
+            controller: str | None = None, requires: Sequence[str] = (),
+            workers: int | None = None, dask: str | None = None,
             out: str | None = None, resume: bool = False, radius: float = SUCCESS_RADIUS,
             record: bool = True, png: bool = False, json_path: str | None = None,
             quiet: bool = False) -> int:
@@ -66,10 +67,11 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             raise ParameterError(f"`radius` must be a number > 0, got {radius}")
         parsed = [parse_sweep(s) for s in sweeps]
         configs = configurations(names, sweeps=parsed, overrides=overrides, sim=sim,
-                                 controller=controller)
+                                 controller=controller, requires=requires)
         check_size(len(configs), seed_span)
         _prepare_all(configs)
-        directory = Path(out) if out else default_directory(names, parsed, overrides, sim,
+        directory = Path(out) if out else default_directory(names, parsed, [*overrides,
+                                                                            *requires], sim,
                                                             controller, seed_span)
         if json_path:
             check_writable(json_path)

@@ -18,7 +18,7 @@ from typing import Any
 
 from harness import scenarios
 from harness.errors import ParameterError
-from harness.scenarios import Scenario
+from harness.scenarios import Scenario, config_hash
 
 CAMPAIGNS_DIR = Path("recordings") / "campaigns"
 # The replay command a row names is a `run` command line: what a reader types to see it.
@@ -71,6 +71,7 @@ class Configuration:
         overrides, then the sweep point), as `run --set` takes them.
       sweep: (key, value) of the sweep point; values as their columns store them.
       config_hash: 16 hex digits of the resolved config; rows and resumes are keyed by it.
+      requires: the `--require` specs its requirements came from (NAME or NAME=FORMULA).
     """
 
     label: str
@@ -78,6 +79,7 @@ class Configuration:
     overrides: tuple[str, ...]
     sweep: tuple[tuple[str, Any], ...]
     config_hash: str
+    requires: tuple[str, ...] = ()
 
     def replay_command(self, seed: int) -> str:
         """The `run` command that replays and records this configuration's episode `seed`."""
@@ -87,31 +89,27 @@ class Configuration:
             words += ["--controller", self.scenario.controller]
         for assignment in self.overrides:
             words += ["--set", assignment]
+        for spec in self.requires:
+            words += ["--require", spec]
         return shlex.join(words)
 
 
-def config_hash(scenario: Scenario) -> str:
-    """Of everything that decides an episode (the description does not)."""
-    config = scenario.to_dict()
-    config.pop("description", None)
-    text = json.dumps(config, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
-
-
 def resolve(name: str, overrides: Sequence[str], *, sim: str | None = None,
-            controller: str | None = None) -> Scenario:
-    """As `run` resolves its arguments: the overrides in order, then sim, then controller."""
+            controller: str | None = None, requires: Sequence[str] = ()) -> Scenario:
+    """As `run` resolves its arguments: the overrides in order, then sim, then controller, then
+    the requirements (whose shipped forms depend on the episode's length)."""
     scenario = scenarios.with_overrides(scenarios.get(name), list(overrides))
     if sim:
         scenario = scenarios.with_overrides(scenario, [f"sim.plant={sim}"])
     if controller:
         scenario = scenarios.with_overrides(scenario, [f"controller={controller}"])
-    return scenario
+    return scenarios.with_requirements(scenario, list(requires))
 
 
 def configurations(names: Sequence[str], *, sweeps: Sequence[Sweep] = (),
                    overrides: Sequence[str] = (), sim: str | None = None,
-                   controller: str | None = None) -> tuple[Configuration, ...]:
+                   controller: str | None = None,
+                   requires: Sequence[str] = ()) -> tuple[Configuration, ...]:
     """Scenarios x the cartesian product of the sweeps, resolved and validated.
 
     Raises:
@@ -133,13 +131,15 @@ def configurations(names: Sequence[str], *, sweeps: Sequence[Sweep] = (),
     for name in names:
         for point in itertools.product(*[s.values for s in sweeps]):
             assignments = [f"{k}={v}" for k, v in zip(keys, point, strict=True)]
-            scenario = resolve(name, [*overrides, *assignments], sim=sim, controller=controller)
+            scenario = resolve(name, [*overrides, *assignments], sim=sim, controller=controller,
+                               requires=requires)
             label = " ".join([name, *assignments])
             sweep = tuple((s.key, _column_value(s, value))
                           for s, value in zip(sweeps, point, strict=True))
             out.append(Configuration(label=label, scenario=scenario,
                                      overrides=(*overrides, *assignments), sweep=sweep,
-                                     config_hash=config_hash(scenario)))
+                                     config_hash=config_hash(scenario),
+                                     requires=tuple(requires)))
     hashes = collections.Counter(c.config_hash for c in out)
     same = [c.label for c in out if hashes[c.config_hash] > 1]
     if same:

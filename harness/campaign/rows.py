@@ -135,8 +135,12 @@ def flatten_metrics(data: dict) -> dict[str, float | None]:
             out[name] = None if value is None else float(value)
 
     for key, value in data.items():
-        if key not in ("config", "seed"):
+        if key not in ("config", "seed", "requirements"):
             visit(key, value)
+    # A requirement is one column, its robustness (satisfied is robustness >= 0; null for a
+    # diverged episode, which satisfies none).
+    for name, found in data.get("requirements", {}).items():
+        out[f"{REQUIREMENT_PREFIX}{name}"] = found["robustness"]
     # `diverged` is null in a healthy run and a dict in a diverged one: left alone it would give
     # columns only to the diverged rows, and the metric columns are fixed by the first row that
     # reaches disk, so they would be dropped. Its columns are named in every row.
@@ -147,3 +151,4 @@ def flatten_metrics(data: dict) -> dict[str, float | None]:
 
 
 DIVERGED_COLUMNS = ("diverged_time", "diverged_physics_step", "diverged_control_step")
+REQUIREMENT_PREFIX = "req_"  # req_NAME: the robustness of requirement NAME

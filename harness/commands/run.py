@@ -10,8 +10,17 @@ from pathlib import Path
 from harness import budget, scenarios
 from harness.campaign.configs import PROG, resolve
 from harness.commands.summary import comparison_table, summary_text
+from harness.disturbance import fit_weather, read_weather
 from harness.errors import UsageError
-from harness.experiment import Run, prepare, run_name, run_scenario, run_seed
+from harness.experiment import (
+    Run,
+    ideal_twin,
+    prepare,
+    run_name,
+    run_normals,
+    run_scenario,
+    run_seed,
+)
 from harness.files import check_writable, json_text, make_directory, write_text
 from harness.metrics import report
 from harness.plot import require_matplotlib, write_figure
@@ -21,7 +30,17 @@ RECORDINGS_DIR = "recordings"
 
 
 def _resolve(name: str, args) -> scenarios.Scenario:
-    return resolve(name, args.overrides, sim=args.sim, controller=args.controller)
+    return resolve(name, args.overrides, sim=args.sim, controller=args.controller,
+                   requires=args.requires)
+
+
+def _weather(args, scenario: scenarios.Scenario):
+    """The normals of --weather FILE, checked to fit the scenario (None without it)."""
+    if args.weather is None:
+        return None
+    if args.seed is not None:
+        raise UsageError("--seed and --weather both name the wind; give one")
+    return fit_weather(read_weather(args.weather), scenario, path=args.weather)
 
 
 def _recording_target(args, default_name: str) -> Path | None:
@@ -74,7 +93,10 @@ def _have_display() -> bool:
 
 def command_run(args) -> int:
     scenario = _resolve(args.scenario, args)
-    seed, name = args.seed, run_name(scenario, args.seed)
+    normals = _weather(args, scenario)
+    seed = None if normals is not None else (args.seed or 0)
+    name = (run_name(scenario, seed) if normals is None else
+            f"{scenario.name}-{scenario.sim.plant}-weather-{Path(args.weather).stem}")
     found = budget.check(scenario, twin=args.twin, record=not args.no_record)
     if args.json is not None:
         check_writable(args.json, label="--json")
@@ -87,8 +109,10 @@ def command_run(args) -> int:
         require_matplotlib()  # a missing matplotlib is reported now, not after the run
         args.outputs.plan(figure)
     _distinct_outputs(**{"--json": args.json, "--record": record_path, "--png": figure})
-    result = _run(scenario, seed, found, twin=args.twin)
+    result = _run(scenario, seed, found, twin=args.twin, normals=normals)
     data = report(result)
+    if normals is not None:
+        data["weather"] = str(args.weather)
     print(summary_text(result, data))
     if args.json is not None:
         write_text(args.json, json_text(data, indent=2, number_rows=True), label="--json")
@@ -111,16 +135,31 @@ def command_run(args) -> int:
     return 0
 
 
-def _run(scenario: scenarios.Scenario, seed: int, found: budget.Estimate, *,
-         twin: bool = False) -> Run:
-    """run_scenario, saying first what a long run will cost and showing its progress."""
+def _run(scenario: scenarios.Scenario, seed: int | None, found: budget.Estimate, *,
+         twin: bool = False, normals=None) -> Run:
+    """One episode on the seed's wind (or the given normals: a weather file's), saying first
+    what a long run will cost and showing its progress."""
+    for warning in _requirement_warnings(scenario):
+        print(f"{PROG}: warning: {warning}", file=sys.stderr)
     if found.total_seconds < budget.ANNOUNCE_AFTER:
-        return run_scenario(scenario, seed=seed, twin=twin)
+        if normals is None:
+            return run_scenario(scenario, seed=seed, twin=twin)
+        if twin:
+            ideal_twin(scenario)  # refuses before anything is built
+        return run_normals(prepare(scenario), normals, twin=twin)
     print(f"{PROG}: {scenario.name}: {budget.describe(found)}", file=sys.stderr, flush=True)
     setup = prepare(scenario)
     with budget.Progress(found.physics_steps) as progress:
         setup = dataclasses.replace(setup, plant=budget.ProgressPlant(setup.plant, progress))
-        return run_seed(setup, seed, twin=twin)
+        if normals is None:
+            return run_seed(setup, seed, twin=twin)
+        return run_normals(setup, normals, twin=twin)
+
+
+def _requirement_warnings(scenario: scenarios.Scenario) -> list[str]:
+    from harness.requirements import compile_all
+
+    return [c.warning for c in compile_all(scenario) if c.warning]
 
 
 def command_compare(args) -> int:

@@ -15,7 +15,8 @@ def command_list(args) -> int:
 
 
 def command_show(args) -> int:
-    scenario = resolve(args.scenario, args.overrides, sim=args.sim, controller=args.controller)
+    scenario = resolve(args.scenario, args.overrides, sim=args.sim, controller=args.controller,
+                       requires=args.requires)
     print(json_text(scenario.to_dict(), indent=2, number_rows=True), end="")
     print(f"# settable with --set: {', '.join(scenarios.settable_keys(scenario))}")
     return 0

@@ -71,6 +71,11 @@ def summary_text(result: Run, data: dict) -> str:
         rows.append(("actuator wait", f"median {data['wait_steps']['median']:g}, max "
                                       f"{data['wait_steps']['max']} physics steps (delay and "
                                       f"latency)"))
+    for name, found in data.get("requirements", {}).items():
+        verdict = ("no robustness: the episode diverged" if found["robustness"] is None else
+                   f"{'holds' if found['satisfied'] else 'BROKEN'}, robustness "
+                   f"{found['robustness']:+.4g}")
+        rows.append((f"requirement {name}", f"{verdict}  ({found['formula']})"))
     if twin and twin["max_state_difference"] is None:
         rows.append(("twin (MuJoCo - analytic)", "none: a diverged state differs from anything"))
     elif twin:
@@ -78,8 +83,10 @@ def summary_text(result: Run, data: dict) -> str:
                      f"max {twin['max_state_difference']:.3g}, final "
                      f"{twin['final_state_difference']:.3g} (state difference norm)"))
     width = max(len(r[0]) for r in rows)
-    head = (f"{scenario.name}: {scenario.controller} on {sim.plant} ({physics}), seed "
-            f"{result.seed}, {data['steps']} control steps, {duration:.1f} s")
+    wind = (f"seed {result.seed}" if data.get("weather") is None else
+            f"weather {data['weather']}")
+    head = (f"{scenario.name}: {scenario.controller} on {sim.plant} ({physics}), {wind}, "
+            f"{data['steps']} control steps, {duration:.1f} s")
     return "\n".join([head] + [f"  {k:<{width}}  {v}" for k, v in rows])
 
 

@@ -31,10 +31,9 @@ def _configuration(name, overrides, sim, controller, requires):
     (the executors' workers cache a Setup per configuration)."""
     from harness.campaign.configs import Configuration, resolve
 
-    scenario = scenarios.with_requirements(resolve(name, overrides, sim=sim,
-                                                   controller=controller), list(requires))
+    scenario = resolve(name, overrides, sim=sim, controller=controller, requires=requires)
     return Configuration(label=name, scenario=scenario, overrides=tuple(overrides), sweep=(),
-                         config_hash=scenarios.config_hash(scenario))
+                         config_hash=scenarios.config_hash(scenario), requires=tuple(requires))
 
 
 def _replay_words(name, overrides, sim, controller, requires) -> list[str]:

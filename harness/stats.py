@@ -224,7 +224,34 @@ def _summarize_config(table: pa.Table, config, radius: float) -> dict:
         "solve_ms": {"median": float(np.median(solve)) if len(solve) else None,
                      "p99": float(np.percentile(solve, 99)) if len(solve) else None},
         "worst": worst_seeds(table, config),
+        **({"requirements": requirement_summary(table, config)}
+           if config.scenario.requirements else {}),
     }
+
+
+def requirement_summary(table: pa.Table, config, *, count: int = WORST) -> dict:
+    """Per requirement: the satisfied rate (robustness >= 0; an episode that raised or
+    diverged has none and is not satisfied) with Wilson's interval, the median and least
+    robustness, and the seeds of least robustness with their replay commands."""
+    seeds = np.asarray(table.column("seed").to_pylist())
+    out = {}
+    for name, formula in config.scenario.requirements:
+        values = column(table, f"req_{name}")
+        held = int(np.count_nonzero(values >= 0))  # NaN compares False: not satisfied
+        # Least robust first, the unscored (NaN) before all.
+        order = np.argsort(np.where(np.isnan(values), -np.inf, values), kind="stable")[:count]
+        out[name] = {
+            "formula": formula, "satisfied": rate(held, table.num_rows).to_dict(),
+            "robustness": {**median(values).to_dict("median"), "min": _min(values)},
+            "worst": [{"seed": int(seeds[i]),
+                       "robustness": None if np.isnan(values[i]) else float(values[i]),
+                       "command": config.replay_command(int(seeds[i]))} for i in order]}
+    return out
+
+
+def _min(values: np.ndarray) -> float | None:
+    values = _finite(values)
+    return float(values.min()) if len(values) else None
 
 
 def _max(values: np.ndarray) -> float | None:
@@ -285,6 +312,27 @@ def _interval(value, ci, *, percent: bool = False) -> str:
     return text if ci is None else f"{text} [{ci[0]:.3g}, {ci[1]:.3g}]"
 
 
+def _requirement_lines(summary: dict) -> list[str]:
+    configs = [c for c in summary["configs"] if c.get("requirements")]
+    if not configs:
+        return []
+    lines = ["", "requirements (satisfied: robustness >= 0), the least robust seed of each:"]
+    for c in configs:
+        for name, found in c["requirements"].items():
+            held = found["satisfied"]
+            worst = found["worst"][0] if found["worst"] else None
+            least = "" if worst is None else (
+                f"; seed {worst['seed']}: " + ("no robustness (raised or diverged)"
+                                               if worst["robustness"] is None else
+                                               f"{worst['robustness']:+.3g}"))
+            lines.append(f"  {c['config']} {name}: "
+                         f"{_interval(held['value'], held['ci'], percent=True)} of {c['n']}, "
+                         f"median robustness {_number(found['robustness']['median'])}{least}")
+            if worst is not None:
+                lines.append(f"    {worst['command']}")
+    return lines
+
+
 def summary_table(summary: dict) -> str:
     """The summary as printed by `campaign`: one line per configuration, the paired
     comparisons, the worst seeds with their replay commands, the throughput."""
@@ -315,6 +363,7 @@ def summary_table(summary: dict) -> str:
                 + ("" if ci is None else f" [{ci[0]:.3g}, {ci[1]:.3g}]")
                 + f", a closer on {_number(100 * (p['a_better_fraction'] or 0), 3)}% of "
                   f"{p['n']} seeds, Wilcoxon p = {_number(p['wilcoxon_p'], 2)}")
+    lines += _requirement_lines(summary)
     lines += ["", "worst seeds (replay and record one with its command):"]
     for c in summary["configs"]:
         for w in c["worst"]:

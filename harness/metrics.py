@@ -84,11 +84,13 @@ def _stats(values: np.ndarray) -> dict:
             "max": float(values.max())}
 
 
-def report(run) -> dict:
+def report(run, *, config: bool = True) -> dict:
     """The JSON of one run (`run --json`). Later issues add keys; none is ever renamed.
 
     Args:
       run: a harness.experiment.Run.
+      config: include the resolved config (a campaign row, which is keyed by its hash, leaves
+        it out: turning it into a dict is a third of a short episode's bookkeeping).
     """
     scenario = run.scenario
     plan = run.plan
@@ -104,7 +106,7 @@ def report(run) -> dict:
         "sim": scenario.sim.plant,
         "seed": run.seed,
         "controller": scenario.controller,
-        "config": scenario.to_dict(),
+        **({"config": scenario.to_dict()} if config else {}),
         "plan": ({"objective": plan.objective, "status": plan.status,
                   "solve_ms": plan.solve_time * 1e3} if plan is not None else
                  {"objective": None, "status": "no feasible plan", "solve_ms": None,

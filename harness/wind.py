@@ -13,6 +13,7 @@ changes the kicks, and one never changes another.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -52,8 +53,17 @@ class GaussianWind:
 def covariance_root(covariance: np.ndarray) -> np.ndarray:
     """L with L @ L.T == covariance, by eigen-decomposition (Cholesky rejects the seed's
     singular Sigma). A zero column of L is a normal that moves nothing."""
-    eigenvalues, eigenvectors = np.linalg.eigh(np.asarray(covariance, dtype=float))
-    return eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
+    covariance = np.ascontiguousarray(covariance, dtype=float)
+    return _root(covariance.tobytes(), covariance.shape)
+
+
+@functools.lru_cache(maxsize=32)
+def _root(data: bytes, shape: tuple[int, ...]) -> np.ndarray:
+    """Per covariance, once: every episode of a campaign draws with the same one."""
+    eigenvalues, eigenvectors = np.linalg.eigh(np.frombuffer(data).reshape(shape))
+    root = eigenvectors * np.sqrt(np.clip(eigenvalues, 0.0, None))
+    root.flags.writeable = False
+    return root
 
 
 def kicks_from_normals(normals: np.ndarray, covariance: np.ndarray) -> np.ndarray:

@@ -43,9 +43,6 @@ LONG_MODULES = {
     # The scenario table and its config dataclasses; being changed on another branch now:
     # split (configs / the named scenarios) when that lands.
     "harness/scenarios.py",
-    # Landed with 545 lines (f34ca52, STL requirements): parser, checks and the compiled
-    # evaluators; its owner splits it (parse / evaluate) next.
-    "harness/requirements.py",
     # The run recording grew the requirements' views (444 lines) while the offset-free branch
     # adds the observer's: split into a package (streams / run entities / blueprint) when it
     # lands.

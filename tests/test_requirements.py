@@ -10,6 +10,7 @@ import rtamt
 from harness import metrics, requirements, scenarios
 from harness.experiment import prepare, run_seed
 from harness.requirements import RequirementError, compile_requirement, evaluate
+from harness.requirements.evaluate import _window_extreme
 
 N = 40  # samples of the synthetic traces: rtamt's interpreter is slow, windows reach the ends
 
@@ -86,7 +87,7 @@ def test_sliding_windows_against_a_plain_loop():
     x = rng.standard_normal(57)
     for lo, hi in ((0, 0), (0, 1), (2, 5), (3, 10), (0, 56), (50, 60)):
         for minimum in (True, False):
-            out = requirements._window_extreme(x, lo, hi, minimum=minimum)
+            out = _window_extreme(x, lo, hi, minimum=minimum)
             for t in range(len(x)):
                 window = x[t + lo:t + hi + 1]
                 expected = (window.min() if minimum else window.max()) if len(window) else (

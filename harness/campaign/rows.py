@@ -91,7 +91,7 @@ def episode_row(configuration: Configuration, setup: Setup, seed: int) -> dict:
     started = time.perf_counter()
     try:
         run = run_seed(setup, seed)
-        metrics = flatten_metrics(report(run))
+        metrics = flatten_metrics(report(run, config=False))
     except Exception as error:
         return error_row(configuration, seed, one_line(error))
     episode = run.episode

@@ -70,7 +70,7 @@ def evaluate_chunk(configuration, failure: Failure, Z: np.ndarray, first: int) -
     for offset, z in enumerate(Z):
         started = time.perf_counter()
         run = run_normals(setup, shape.unflatten(z))
-        values = flatten_metrics(report(run))
+        values = flatten_metrics(report(run, config=False))
         diverged = run.episode.divergence is not None
         g = failure.margin(values.get(failure.column), diverged=diverged)
         rows.append({"point": first + offset, "margin": g, "failed": failure.fails(g),

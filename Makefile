@@ -3,7 +3,8 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: run test lint bench bench-physics bench-mpc bench-record bench-campaign figures clean
+.PHONY: run test lint bench bench-physics bench-mpc bench-record bench-campaign bench-failures \
+	bench-requirements figures clean
 
 # The stamp re-installs when pyproject.toml changes.
 $(VENV)/.installed: pyproject.toml
@@ -37,7 +38,14 @@ bench-record: $(VENV)/.installed
 bench-campaign: $(VENV)/.installed
 	$(PY) benchmarks/campaign.py
 
-bench: bench-physics bench-mpc bench-record bench-campaign
+# Failure search against exact answers and a 1e5-episode Monte Carlo campaign (~20 min).
+bench-failures: $(VENV)/.installed
+	$(PY) benchmarks/failures.py
+
+bench-requirements: $(VENV)/.installed
+	$(PY) benchmarks/requirements.py
+
+bench: bench-physics bench-mpc bench-record bench-campaign bench-failures bench-requirements
 
 # The README's pictures of the seed's Figs. 1-3, made by the harness itself.
 figures: $(VENV)/.installed

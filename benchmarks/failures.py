@@ -1,0 +1,131 @@
+"""Failure search against exact answers and plain Monte Carlo, and a search row's cost.
+
+    .venv/bin/python benchmarks/failures.py [--part exact|mpc|rows|all] [--mc 100000]
+
+exact: the open-loop plan on the ideal model, R = 30 m, where P(||p|| > R) = exp(-R^2 /
+  (2 sigma^2)) = 2.80e-5 and beta = R / sigma = 4.579 (sigma^2 = 0.1 dt^2 sum_{m<=50} m^2):
+  `estimate` (subset sampling, 10 000 episodes) over --repeats seeds, and `falsify` (300).
+mpc: the seed's MPC in the seed's wind (ideal model: 1e5 MuJoCo episodes take ~40 min on two
+  cores): subset estimates of P(final error > 5, 8, 10 m) in 10 000 episodes each, and a plain
+  Monte Carlo campaign of --mc episodes at 8 m for comparison; falsify's design point at 8 m.
+rows: what a campaign row costs beyond its episode (analytic, steps=1, in one process).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+SIGMA = math.sqrt(0.1 * 0.1**2 * sum(m * m for m in range(51)))
+
+
+def _evaluator(name, fails, executor, budget, sim="analytic", overrides=()):
+    from harness.campaign import configurations
+    from harness.search.failure import parse_fails
+    from harness.search.points import Evaluator
+
+    (config,) = configurations([name], sim=sim, overrides=list(overrides))
+    return Evaluator(config, parse_fails(fails), executor, budget=budget)
+
+
+def exact(executor, repeats: int) -> None:
+    from harness.search.estimate import estimate
+    from harness.search.falsify import falsify
+
+    truth = math.exp(-30**2 / (2 * SIGMA**2))
+    print(f"open loop, ideal model, R = 30 m: P = {truth:.4g}, beta = {30 / SIGMA:.5g}")
+    errors, covered = [], 0
+    for seed in range(repeats):
+        started = time.perf_counter()
+        found = estimate(_evaluator("lqr-wind", "final_position_error > 30", executor, 10_000),
+                         seed=seed)
+        errors.append(found.probability / truth - 1)
+        covered += found.ci[0] <= truth <= found.ci[1]
+        print(f"  estimate seed {seed}: P = {found.probability:.4g} [{found.ci[0]:.3g}, "
+              f"{found.ci[1]:.3g}] ({errors[-1]:+.0%}), cov {found.cov:.2f}, "
+              f"{found.episodes} episodes, {time.perf_counter() - started:.1f} s", flush=True)
+    errors = np.array(errors)
+    print(f"  over {repeats} seeds: relative error sd {errors.std():.3f}, mean "
+          f"{errors.mean():+.3f}, within +-30 % {np.mean(np.abs(errors) < 0.3):.0%}, covering "
+          f"{covered / repeats:.0%}")
+    started = time.perf_counter()
+    found = falsify(_evaluator("lqr-wind", "final_position_error > 30", executor, 300))
+    print(f"  falsify: beta = {found.beta:.5g} ({found.beta / (30 / SIGMA) - 1:+.2%}), "
+          f"{found.episodes} episodes, {time.perf_counter() - started:.1f} s")
+
+
+def mpc(executor, mc: int) -> None:
+    from harness.search.estimate import estimate
+    from harness.search.falsify import falsify
+
+    print("the seed's MPC in the seed's wind, ideal model:")
+    for radius in (5, 8, 10):
+        started = time.perf_counter()
+        found = estimate(_evaluator("mpc-wind", f"final_position_error > {radius}", executor,
+                                    10_000))
+        print(f"  estimate P(final error > {radius} m) = {found.probability:.3g} "
+              f"[{found.ci[0]:.3g}, {found.ci[1]:.3g}]"
+              + ("" if found.cov is None else f", cov {found.cov:.2f}")
+              + f", {found.episodes} episodes, {time.perf_counter() - started:.0f} s", flush=True)
+    started = time.perf_counter()
+    found = estimate(_evaluator("mpc-wind", "final_position_error > 8", executor, mc),
+                     method="mc", seed=1)
+    print(f"  plain Monte Carlo P(final error > 8 m) = {found.probability:.3g} [{found.ci[0]:.3g}"
+          f", {found.ci[1]:.3g}] from {found.failures_seen} of {found.episodes} episodes, "
+          f"{time.perf_counter() - started:.0f} s", flush=True)
+    started = time.perf_counter()
+    found = falsify(_evaluator("mpc-wind", "final_position_error > 8", executor, 1500))
+    print(f"  falsify final error > 8 m: beta = {found.beta}, Phi(-beta) = "
+          f"{found.first_order_probability}, {found.episodes} episodes, "
+          f"{time.perf_counter() - started:.0f} s")
+
+
+def rows() -> None:
+    from harness.campaign import configurations
+    from harness.campaign.rows import episode_row, setup_for
+    from harness.experiment import run_seed
+
+    (config,) = configurations(["lqr-wind"], sim="analytic", overrides=["steps=1"])
+    setup = setup_for(config)
+    row, bare = [], []
+    for _ in range(5):  # interleaved: the machine's noise hits both alike
+        started = time.perf_counter()
+        for seed in range(300):
+            episode_row(config, setup, seed)
+        row.append((time.perf_counter() - started) / 300)
+        started = time.perf_counter()
+        for seed in range(300):
+            run_seed(setup, seed)
+        bare.append((time.perf_counter() - started) / 300)
+    row, bare = np.median(row), np.median(bare)
+    print(f"a campaign row (analytic, steps=1): {row * 1e3:.3f} ms, its episode alone "
+          f"{bare * 1e3:.3f} ms: {1e3 * (row - bare):.3f} ms of bookkeeping (target <= 0.5 ms)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--part", choices=("exact", "mpc", "rows", "all"), default="all")
+    parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--mc", type=int, default=100_000)
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    from threadpoolctl import threadpool_limits
+
+    from harness.campaign import open_executor
+
+    with threadpool_limits(1, user_api="blas"):
+        if args.part in ("rows", "all"):
+            rows()
+        if args.part in ("exact", "mpc", "all"):
+            with open_executor(workers=args.workers) as executor:
+                if args.part in ("exact", "all"):
+                    exact(executor, args.repeats)
+                if args.part in ("mpc", "all"):
+                    mpc(executor, args.mc)
+
+
+if __name__ == "__main__":
+    main()

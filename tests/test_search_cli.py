@@ -1,0 +1,113 @@
+"""falsify, estimate, run --weather and --require from the command line: exit codes, files,
+JSON keys, a reported failure that replays, and bad input refused in one line before any
+episode."""
+
+import json
+import math
+import shlex
+
+import pytest
+
+from harness.cli import main
+from harness.search import command as search_command
+
+SIGMA = math.sqrt(0.1 * 0.1**2 * sum(m * m for m in range(51)))  # see tests/test_search.py
+
+
+@pytest.fixture(autouse=True)
+def in_a_scratch_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+
+
+def run(capsys, *argv):
+    code = main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_falsify_reports_a_failure_that_replays(capsys, tmp_path):
+    code, out, _ = run(capsys, "falsify", "lqr-wind", "--sim", "analytic", "--fails",
+                       "final_position_error > 30", "--budget", "300", "--out", "found",
+                       "--json", "found.json", "--quiet")
+    assert code == 1, out
+    data = json.loads((tmp_path / "found.json").read_text())
+    assert set(data) == {"scenario", "fails", "found", "beta", "first_order_probability",
+                         "metric", "episodes", "method", "weather", "replay", "elapsed_s"}
+    assert data["found"] and data["beta"] == pytest.approx(30 / SIGMA, rel=0.02)
+    assert data["metric"]["final_position_error"] > 30 and data["episodes"] <= 300
+    assert (tmp_path / "found" / "failure.rrd").is_file()
+    # The printed replay command, run as printed, fails the same way.
+    words = shlex.split(data["replay"])
+    assert words[:4] == ["python", "-m", "harness", "run"]
+    code, out, _ = run(capsys, *words[3:], "--no-record", "--json", "replay.json")
+    replayed = json.loads((tmp_path / "replay.json").read_text())
+    assert replayed["final_position_error"] == data["metric"]["final_position_error"]
+    assert replayed["seed"] is None and replayed["weather"] == "found/weather.npz"
+    assert "weather found/weather.npz" in out
+
+
+def test_falsify_says_what_it_searched_when_nothing_fails(capsys):
+    code, out, _ = run(capsys, "falsify", "lqr-wind", "--sim", "analytic", "--fails",
+                       "max_control_norm > 3", "--budget", "120", "--quiet", "--out", "none")
+    assert code == 0
+    assert "none found within 120 episodes: the margin does not move" in out
+
+
+def test_estimate_a_certain_failure(capsys, tmp_path):
+    code, out, _ = run(capsys, "estimate", "lqr-wind", "--sim", "analytic", "--fails",
+                       "final_position_error > -1", "--budget", "400", "--level-size", "200",
+                       "--json", "p.json", "--quiet", "--out", "est")
+    assert code == 0
+    data = json.loads((tmp_path / "p.json").read_text())
+    assert set(data) >= {"scenario", "fails", "probability", "ci", "cov", "episodes",
+                         "failures_seen", "method", "elapsed_s"}
+    assert data["probability"] == 1.0 and data["failures_seen"] == data["episodes"] == 200
+    import pyarrow.parquet as pq
+
+    rows = pq.read_table(tmp_path / "est" / "results.parquet")
+    assert rows.num_rows == 200 and all(rows.column("failed").to_pylist())
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["falsify", "lqr-wind", "--fails", "final_position_error >> 3"], "expected"),
+    (["falsify", "lqr-wind", "--fails", "speed > 3"], "unknown metric 'speed'"),
+    (["estimate", "lqr-wind", "--fails", "requirement:wall"], "no requirement 'wall'"),
+    (["falsify", "lqr-wind", "--fails", "final_position_error > 3", "--budget", "0"],
+     "--budget must be an integer >= 1"),
+    (["estimate", "lqr-wind", "--fails", "final_position_error > 3", "--method", "is"],
+     "invalid choice"),
+    (["estimate", "lqr-wind", "--fails", "final_position_error > 3", "--level-size", "1"],
+     "--level-size must be an integer from 2"),
+    (["falsify", "lqr-wind", "--fails", "final_position_error > 3", "--out", ""], "empty"),
+    (["run", "mpc-wind", "--require", "x=always (y <= 1)"], "unknown signal 'y'"),
+    (["campaign", "mpc-wind", "--seeds", "2", "--require", "x=always[0,9] (dist <= 1)"],
+     "beyond the episode"),
+    (["run", "mpc-wind", "--require", "nosuch"], "shipped requirements"),
+])
+def test_bad_input_is_one_line_before_any_episode(capsys, monkeypatch, argv, words):
+    monkeypatch.setattr(search_command, "Evaluator", lambda *a, **k: pytest.fail("searched"))
+    code, _, err = run(capsys, *argv)
+    assert code == 2 and words in err and err.count("\n") == 1
+
+
+def test_a_weather_file_that_does_not_fit_is_refused(capsys, tmp_path):
+    from harness import scenarios
+    from harness.disturbance import layout, write_weather
+
+    scenario = scenarios.get("lqr-wind")
+    write_weather(tmp_path / "w.npz", scenario, layout(scenario).unflatten(
+        [0.0] * layout(scenario).size), source="test")
+    code, _, err = run(capsys, "run", "lqr-wind", "--weather", "w.npz", "--set", "steps=20",
+                       "--no-record")
+    assert code == 2 and "made for steps=null" in err and err.count("\n") == 1
+    code, _, err = run(capsys, "run", "lqr-wind", "--weather", "w.npz", "--seed", "3")
+    assert code == 2 and "--seed and --weather" in err
+    code, _, err = run(capsys, "run", "lqr-wind", "--weather", "missing.npz")
+    assert code == 2 and "no such file" in err
+
+
+def test_a_mixed_units_requirement_warns_once(capsys):
+    code, out, err = run(capsys, "run", "mpc-wind", "--sim", "analytic", "--no-record",
+                         "--require", "m=always (dist <= 9) and always (speed <= 9)")
+    assert code == 0 and err.count("combines margins in m, m/s") == 1
+    assert "requirement m" in out and "holds, robustness" in out

@@ -212,3 +212,54 @@ def test_a_diverged_episode_has_no_robustness():
     assert requirements.report(run) == {
         name: {"formula": formula, "robustness": None, "satisfied": False}
         for name, formula in scenario.requirements}
+
+
+def test_a_campaign_counts_each_requirement_from_its_rows(tmp_path):
+    """The summary's satisfied rate and least robust seed, recomputed from the rows read back
+    (numpy and scipy's Wilson interval), and the replay command repeats the requirement."""
+    import pyarrow.parquet as pq
+    from scipy import stats as scipy_stats
+
+    from harness.campaign import configurations, run_campaign
+
+    configs = configurations(["mpc-wind"], sim="analytic", requires=["wall", "arrives"])
+    result = run_campaign(configs, range(20), directory=tmp_path / "c", workers=2)
+    rows = pq.read_table(tmp_path / "c" / "results.parquet").sort_by("seed").to_pylist()
+    found = result.summary["configs"][0]["requirements"]
+    for name in ("wall", "arrives"):
+        values = np.array([r[f"req_{name}"] for r in rows])
+        held = int(np.sum(values >= 0))
+        wilson = scipy_stats.binomtest(held, 20).proportion_ci(method="wilson")
+        assert found[name]["satisfied"]["value"] == held / 20
+        assert found[name]["satisfied"]["ci"] == pytest.approx([wilson.low, wilson.high])
+        worst = found[name]["worst"][0]
+        assert worst["robustness"] == values.min() and worst["seed"] == rows[
+            int(np.argmin(values))]["seed"]
+        assert "--require wall --require arrives" in worst["command"]
+    assert found["wall"]["satisfied"]["value"] > found["arrives"]["satisfied"]["value"]
+
+
+def test_the_recording_draws_the_robustness_over_time(tmp_path):
+    """The series logged is the robustness trace the evaluator computes (read back by value),
+    and the wall is drawn at its y."""
+    from test_record import column, read
+
+    from harness.record import write_recording
+
+    scenario = scenarios.with_requirements(
+        scenarios.with_overrides(scenarios.get("mpc-wind"), ["sim.plant=analytic"]),
+        ["wall", "near=eventually[0,5.1] (dist <= 1)"])
+    run = run_seed(prepare(scenario), 2)
+    path = write_recording(tmp_path / "r.rrd", [run])
+    entities = read(path)[0]
+    logged = np.concatenate(column(entities["/requirements/wall/robustness"], "Scalars:scalars"))
+    compiled = requirements.compile_all(scenario)[0]
+    values = requirements.signals(run.episode, scenario.task, mass=1.0)
+    expected = requirements.evaluate(compiled, values)
+    np.testing.assert_array_equal(logged, np.where(np.isfinite(expected), expected, np.nan))
+    margin = np.concatenate(column(entities["/requirements/wall/margin"], "Scalars:scalars"))
+    np.testing.assert_array_equal(margin, values["py"] + 1)
+    (static,) = [c.to_record_batch() for c in entities["/world/requirements/wall/0"]
+                 if not c.timeline_names]
+    wall = np.asarray(static.column("LineStrips2D:strips").to_pylist()[0][0])
+    assert np.all(wall[:, 1] == -1.0)

@@ -28,7 +28,8 @@ FORMULAS = {
     "arrives": "always[4.1,5.1] (dist <= 0.5)",
     "eventually": "eventually[4,5.1] (dist <= 3)",
     "nested": "always[0,4] eventually[0,1] (dist <= 4.5)",
-    "until": "(py >= -1) until[0,2] (dist <= 4)",
+    # rtamt's until is O(n x window) in Python: 0.1 s (100 samples) keeps it to seconds.
+    "until": "(py >= -1) until[0,0.1] (dist <= 4.5)",
 }
 
 

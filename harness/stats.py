@@ -61,19 +61,27 @@ def bootstrap(values, statistic: Callable[..., np.ndarray]) -> Estimate:
     if len(values) < 3 or np.ptp(values) == 0:
         # Nothing to resample: one value, or all equal (the interval is that value).
         return Estimate(value, (value, value) if len(values) >= 3 else None)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", stats.DegenerateDataWarning)
-        # batch bounds memory: BCa's jackknife is an (n, n - 1) array, 800 MB at n = 10 000;
-        # past BCA_MAX its O(n^2) cost (seconds) buys nothing over the percentile interval,
-        # whose skew correction matters only on small samples.
-        method = "BCa" if len(values) <= BCA_MAX else "percentile"
-        result = stats.bootstrap((values,), statistic, confidence_level=CONFIDENCE,
-                                 n_resamples=RESAMPLES, method=method, vectorized=True,
-                                 batch=BATCH, rng=np.random.default_rng(BOOTSTRAP_SEED))
-    low, high = result.confidence_interval
+    # batch bounds memory: BCa's jackknife is an (n, n - 1) array, 800 MB at n = 10 000; past
+    # BCA_MAX its O(n^2) cost (seconds) buys nothing over the percentile interval, whose skew
+    # correction matters only on small samples.
+    low, high = _resampled(values, statistic,
+                           "BCa" if len(values) <= BCA_MAX else "percentile")
+    if not (np.isfinite(low) and np.isfinite(high)):
+        # BCa's acceleration is 0/0 when every jackknife statistic is equal (values that
+        # differ only in rounding, such as a bound's robustness of 2e-7 on every episode).
+        low, high = _resampled(values, statistic, "percentile")
     if not (np.isfinite(low) and np.isfinite(high)):
         return Estimate(value, None)
     return Estimate(value, (float(low), float(high)))
+
+
+def _resampled(values: np.ndarray, statistic, method: str) -> tuple[float, float]:
+    with warnings.catch_warnings(), np.errstate(invalid="ignore", divide="ignore"):
+        warnings.simplefilter("ignore", stats.DegenerateDataWarning)
+        result = stats.bootstrap((values,), statistic, confidence_level=CONFIDENCE,
+                                 n_resamples=RESAMPLES, method=method, vectorized=True,
+                                 batch=BATCH, rng=np.random.default_rng(BOOTSTRAP_SEED))
+    return result.confidence_interval
 
 
 def median(values) -> Estimate:

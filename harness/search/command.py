@@ -8,7 +8,6 @@ found none within the budget; `estimate` exits 0.
 
 from __future__ import annotations
 
-import json
 import shlex
 import sys
 import time
@@ -16,7 +15,7 @@ from pathlib import Path
 
 from harness import scenarios
 from harness.disturbance import fit_weather, layout, read_weather, write_weather
-from harness.files import check_writable, json_ready, make_directory, write_text
+from harness.files import check_writable, json_text, make_directory, write_text
 from harness.search.failure import Failure, parse_fails
 from harness.search.points import Evaluator
 
@@ -145,7 +144,7 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
         written = [str(weather_path)] + ([str(recording_path)] if recording_path else [])
         lines += [f"  wrote {', '.join(written)}", f"  replay: {data['replay']}"]
     if json_path:
-        write_text(json_path, _json_text(data), label="--json")
+        write_text(json_path, json_text(data, number_rows=True), label="--json")
         lines.append(f"  wrote {json_path}")
     print("\n".join(lines))
     return code
@@ -218,7 +217,7 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
              f"  {found.episodes} episodes, {found.failures_seen} failed, {elapsed:.1f} s; "
              f"{found.method}", f"  wrote {parts.directory}"]
     if json_path:
-        write_text(json_path, _json_text(data), label="--json")
+        write_text(json_path, json_text(data, number_rows=True), label="--json")
         lines.append(f"  wrote {json_path}")
     print("\n".join(lines))
     return 0
@@ -254,11 +253,3 @@ class PartFiles:
 
 def _number(value) -> str:
     return "null" if value is None else f"{value:.6g}"
-
-
-def _json_text(data: dict) -> str:
-    clean, replaced = json_ready(data)
-    if replaced:
-        clean["non_finite"] = replaced
-    return json.dumps(clean, indent=1, allow_nan=False) + "\n"
-

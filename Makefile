@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: run test lint bench bench-physics bench-mpc bench-record bench-campaign figures clean
+.PHONY: run test test-browser lint bench bench-physics bench-mpc bench-record bench-campaign figures clean
 
 # The stamp re-installs when pyproject.toml changes.
 $(VENV)/.installed: pyproject.toml
@@ -22,6 +22,16 @@ lint: $(VENV)/.installed
 
 test: lint
 	$(PY) -m pytest
+
+# The report and Rerun's web viewer in a real headless Chromium (Debian's chromium package,
+# driven by playwright: pip install -e '.[browser]'); ~1-2 min, so not part of `make test`.
+# Without chromium or playwright the tests skip, saying which is missing.
+$(VENV)/.browser: $(VENV)/.installed
+	$(PY) -m pip install --quiet -e '.[test,dask,browser]'
+	touch $@
+
+test-browser: $(VENV)/.browser
+	$(PY) -m pytest -m browser
 
 bench-physics: $(VENV)/.installed
 	$(PY) benchmarks/physics.py

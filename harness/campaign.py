@@ -968,7 +968,7 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             controller: str | None = None, workers: int | None = None, dask: str | None = None,
             out: str | None = None, resume: bool = False, radius: float = SUCCESS_RADIUS,
             record: bool = True, png: bool = False, json_path: str | None = None,
-            quiet: bool = False) -> int:
+            quiet: bool = False, html: str | None = None) -> int:
     """`python -m harness campaign`: validate everything, run, write and print the outputs.
 
     Raises:
@@ -998,6 +998,10 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
                                                         controller, seed_range)
     if json_path:
         check_writable(json_path)
+    if html:
+        from harness.html_report import check_target, write_campaign_report
+
+        check_target(html)
     if png:
         from harness.plot import require_matplotlib
 
@@ -1038,6 +1042,9 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
         written += write_campaign_figures(directory, result, radius=radius)
     if json_path:
         written.append(Path(json_path))
+    if html:
+        written.append(write_campaign_report(html, result, radius=radius,
+                                             recording=directory / RECORDING if record else None))
     print("wrote " + ", ".join(str(p) for p in written))
     if record:
         print(f"  (open the recording with: rerun {directory / RECORDING})")

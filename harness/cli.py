@@ -182,6 +182,8 @@ def _parser() -> argparse.ArgumentParser:
     campaign.add_argument("--png", action="store_true", help="also write the ECDF of the final "
                           "error and, for a sweep, success rate against the swept value")
     campaign.add_argument("--json", metavar="PATH", help="also write the summary here")
+    campaign.add_argument("--html", metavar="DIR", help="also write a report for a browser "
+                          "(the table, figures, worst seeds replayed and recorded) in DIR")
     campaign.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
     check_suite = commands.add_parser(
@@ -201,9 +203,17 @@ def _parser() -> argparse.ArgumentParser:
     check_suite.add_argument("--junit", metavar="PATH", help="also write a JUnit XML report "
                              "(one testcase per check) for CI")
     check_suite.add_argument("--json", metavar="PATH", help="also write the verdicts as JSON")
+    check_suite.add_argument("--html", metavar="DIR", help="also write a report for a browser "
+                             "(verdicts, figures, failing seeds replayed and recorded) in DIR")
     check_suite.add_argument("--out", metavar="DIR", help="keep the campaigns here (resumed "
                              "when run again); default: a temporary directory")
     check_suite.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+    view = commands.add_parser("view", help="serve a report directory or an .rrd on "
+                               "127.0.0.1 with Rerun's web viewer (Ctrl-C stops)")
+    view.add_argument("path", metavar="DIR|FILE.rrd")
+    view.add_argument("--port", type=int, default=9090, metavar="P", help="the page's port; "
+                      "the web viewer takes P+1 (default 9090; 0: any free pair)")
 
     check = commands.add_parser("check-model", help="is an MJCF plant the planning model? "
                                 "Linearise one control interval and compare with (A_d, B_d)")
@@ -382,13 +392,20 @@ def _cmd_campaign(args) -> int:
         overrides=args.overrides, sim=args.sim, controller=args.controller,
         workers=args.workers, dask=args.dask, out=args.out, resume=args.resume,
         radius=args.radius, record=not args.no_record, png=args.png, json_path=args.json,
-        quiet=args.quiet)
+        quiet=args.quiet, html=args.html)
 
 
 def _cmd_validate(args) -> int:
     return validate_command(suite=args.suite, controller=args.controller, seeds=args.seeds,
                             workers=args.workers, dask=args.dask, junit=args.junit,
-                            json_path=args.json, out=args.out, quiet=args.quiet)
+                            json_path=args.json, out=args.out, quiet=args.quiet,
+                            html=args.html)
+
+
+def _cmd_view(args) -> int:
+    from harness.view import command as view_command
+
+    return view_command(path=args.path, port=args.port)
 
 
 def _cmd_check_model(args) -> int:
@@ -527,7 +544,7 @@ def _comparison_table(runs: list[Run], reports: list[dict]) -> str:
 
 COMMANDS = {"list": _cmd_list, "show": _cmd_show, "run": _cmd_run, "compare": _cmd_compare,
             "campaign": _cmd_campaign, "validate": _cmd_validate,
-            "check-model": _cmd_check_model}
+            "check-model": _cmd_check_model, "view": _cmd_view}
 
 
 def main(argv: list[str] | None = None) -> int:

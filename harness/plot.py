@@ -121,3 +121,77 @@ def _save(fig, path: Path) -> Path:
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
     return path
+
+
+VERDICT_COLORS = {"PASS": "tab:green", "FAIL": "tab:red", "INCONCLUSIVE": "tab:orange"}
+
+
+def write_verdict_figure(path: str | os.PathLike, verdict, values: np.ndarray) -> Path:
+    """What a check judged: the ECDF of the metric over its episodes (for "paired", of the
+    per-seed differences) with the threshold, the statistic and its 95 % interval marked, the
+    side that breaks the claim shaded; for "rate", beside it, the rate's interval against the
+    threshold. A hard check marks the worst episode instead of an interval.
+
+    Args:
+      verdict: a harness.validate.Verdict.
+      values: the judged per-episode values (non-finite ones are left out).
+    """
+    plt = require_matplotlib()
+    check = verdict.check
+    values = np.sort(np.asarray(values, dtype=float))
+    values = values[np.isfinite(values)]
+    color = VERDICT_COLORS.get(verdict.verdict, "0.3")
+    rate = check.statistic == "rate"
+    fig, axes = plt.subplots(1, 2 if rate else 1, figsize=(9.6 if rate else 6.4, 3.4),
+                             constrained_layout=True, squeeze=False)
+    ecdf = axes[0, 0]
+    label = (f"{check.metric}, {verdict.controller} - {check.against}"
+             if check.statistic == "paired" else check.metric)
+    if len(values):
+        ecdf.step(np.concatenate([[values[0]], values]),
+                  np.concatenate([[0.0], np.arange(1, len(values) + 1) / len(values)]),
+                  where="post", color="tab:blue", lw=1.5, label=f"{len(values)} episodes")
+    bad_above = check.comparator in ("<", "<=")
+    limit = check.radius if rate else check.threshold
+    ecdf.axvline(limit, color="k", ls="--", lw=1,
+                 label=f"radius {limit:g}" if rate else f"threshold {check.comparator} {limit:g}")
+    span = np.concatenate([values, [limit], [] if verdict.value is None else [verdict.value],
+                           [] if verdict.ci is None else list(verdict.ci)])
+    low, high = float(span.min()), float(span.max())
+    margin = 0.08 * (high - low) or 0.5 * (abs(high) or 1.0)
+    low, high = low - margin, high + margin
+    if not rate:  # the side of the threshold that breaks the claim
+        ecdf.axvspan(*((limit, high) if bad_above else (low, limit)), color="tab:red",
+                     alpha=0.06)
+        if verdict.value is not None:
+            name = "worst" if check.is_hard else check.statistic
+            ecdf.axvline(verdict.value, color=color, lw=2, label=f"{name} {verdict.value:.3g}")
+        if verdict.ci is not None:
+            ecdf.axvspan(*verdict.ci, color=color, alpha=0.25,
+                         label=f"95 % CI [{verdict.ci[0]:.3g}, {verdict.ci[1]:.3g}]")
+    ecdf.set(xlim=(low, high), ylim=(0, 1.02), xlabel=label,
+             ylabel="fraction of episodes <= x")
+    ecdf.grid(alpha=0.3)
+    ecdf.legend(loc="lower right", fontsize=7)
+    if rate:
+        interval = axes[0, 1]
+        interval.axvline(check.threshold, color="k", ls="--", lw=1,
+                         label=f"threshold {check.comparator} {check.threshold:g}")
+        if bad_above:
+            interval.axvspan(check.threshold, 1, color="tab:red", alpha=0.06)
+        else:
+            interval.axvspan(0, check.threshold, color="tab:red", alpha=0.06)
+        if verdict.value is not None and verdict.ci is not None:
+            low_ci, high_ci = verdict.ci
+            interval.errorbar([verdict.value], [0], xerr=[[verdict.value - low_ci],
+                                                          [high_ci - verdict.value]],
+                              fmt="o", color=color, capsize=6, lw=2,
+                              label=f"rate {verdict.value:.3g} [{low_ci:.3g}, {high_ci:.3g}]")
+        interval.set(xlim=(0, 1), ylim=(-1, 1), yticks=[],
+                     xlabel=f"share of episodes with {check.metric} <= {check.radius:g}")
+        interval.grid(alpha=0.3, axis="x")
+        interval.legend(loc="upper right", fontsize=7)
+    fig.suptitle(f"{check.name}: {verdict.verdict}", color=color, fontsize=10)
+    saved = _save(fig, Path(path))
+    plt.close(fig)
+    return saved

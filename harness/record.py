@@ -393,3 +393,51 @@ def interrupts_deferred() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
     if received:
         raise KeyboardInterrupt
+
+
+def with_active_blueprint(path: str | os.PathLike) -> bytes:
+    """The .rrd at `path` re-encoded so that its blueprint is made active, for the web viewer.
+
+    A recording carries its blueprint as the default one (`make_default`, not `make_active`),
+    after the recording's first messages. The native viewer reads the whole file before it lays
+    out anything; the web viewer fetches it in pieces, may draw a frame in between, and then
+    keeps the default grid it made for the recording. Sent again as the active blueprint
+    (`make_active=True`) it wins whatever arrived first. The chunks themselves are copied
+    unchanged: the same recording id, entities, times and properties.
+
+    Raises:
+      OutputError: not a readable recording.
+    """
+    from rerun.recording_stream import RecordingStream
+
+    try:
+        reader = rrc.RrdReader(path)
+        recordings, blueprints = reader.recordings(), reader.blueprints()
+    except (RuntimeError, ValueError, OSError) as error:
+        raise OutputError(f"{path}: not a readable recording: "
+                          f"{' '.join(str(error).split())}") from None
+    if not recordings:
+        raise OutputError(f"{path}: no recording in the file")
+    first = recordings[0]
+    stream = rr.RecordingStream(first.application_id, recording_id=first.recording_id)
+    try:
+        sink = stream.binary_stream()
+        if blueprints:
+            # As rerun.blueprint.api.create_in_memory_blueprint builds one, from the file's
+            # blueprint chunks instead of a Blueprint object.
+            import rerun_bindings
+
+            layout = RecordingStream._from_native(rerun_bindings.new_blueprint(
+                application_id=first.application_id, make_default=False,
+                make_thread_default=False, default_enabled=True))
+            rr.send_chunks(reader.stream(store=blueprints[-1]), recording=layout)
+            rerun_bindings.send_blueprint(layout.memory_recording().storage, make_active=True,
+                                          make_default=True, recording=stream.to_native())
+        for recording in recordings:
+            rr.send_chunks(reader.stream(store=recording), recording=stream)
+        data = sink.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT)
+    finally:
+        with interrupts_deferred():
+            stream.disconnect()
+            del stream
+    return data

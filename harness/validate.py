@@ -396,13 +396,17 @@ def _estimate(check: Check, values: np.ndarray) -> stats.Estimate:
 
 @dataclass(frozen=True)
 class Report:
-    """Attributes: suite, controller (under test), verdicts, elapsed_s, episodes."""
+    """Attributes: suite, controller (under test), verdicts, elapsed_s, episodes; rows (the
+    campaign rows judged) and judged ((configuration, paired one or None, seeds) per verdict),
+    for views that draw what was judged (harness.html_report)."""
 
     suite: Suite
     controller: str
     verdicts: tuple[Verdict, ...]
     elapsed_s: float
     episodes: int
+    rows: pa.Table | None = dataclasses.field(default=None, compare=False, repr=False)
+    judged: tuple = dataclasses.field(default=(), compare=False, repr=False)
 
     def counts(self) -> dict[str, int]:
         return {v: sum(1 for x in self.verdicts if x.verdict == v)
@@ -458,7 +462,8 @@ def validate(suite: Suite, *, controller: str = DEFAULT_CONTROLLER, seeds: int |
     table = pa.concat_tables(tables, promote_options="permissive")
     verdicts = tuple(judge(check, table, own, span, other) for check, own, other, span in plan)
     return Report(suite=suite, controller=controller, verdicts=verdicts,
-                  elapsed_s=time.perf_counter() - started, episodes=episodes)
+                  elapsed_s=time.perf_counter() - started, episodes=episodes, rows=table,
+                  judged=tuple((own, other, span) for _, own, other, span in plan))
 
 
 def table_text(report: Report) -> str:
@@ -521,7 +526,7 @@ def junit_xml(report: Report) -> str:
 
 def command(*, suite: str | None, controller: str | None, seeds: int | None,
             workers: int | None, dask: str | None, junit: str | None, json_path: str | None,
-            out: str | None, quiet: bool) -> int:
+            out: str | None, quiet: bool, html: str | None = None) -> int:
     """`python -m harness validate`: 0 when nothing FAILs, 1 when something does.
 
     Bad input (a malformed suite, an unwritable output, a controller that cannot be loaded)
@@ -547,6 +552,10 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
     for path in (junit, json_path):
         if path is not None:
             check_writable(path)
+    if html is not None:
+        from harness.html_report import check_target, write_validate_report
+
+        check_target(html)
     report = validate(loaded, controller=under_test, seeds=seeds, workers=workers, dask=dask,
                       directory=out, progress=None if quiet else Progress())
     print(table_text(report))
@@ -558,4 +567,7 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
     if junit is not None:
         write_text(junit, junit_xml(report))
         print(f"wrote {junit}")
+    if html is not None:
+        print(f"wrote {write_validate_report(html, report)}  (open it from disk, or: "
+              f"python -m harness view {html})")
     return 1 if report.failed else 0

@@ -350,6 +350,7 @@ def test_view_serves_the_report_redirects_into_the_viewer_and_activates_the_blue
         served = _get(recording)
         assert served.headers["Access-Control-Allow-Origin"] == site.viewer_origin
         (tmp_path / "served.rrd").write_bytes(served.read())
+        assert any("make_active: true" in a for a in _activations(tmp_path / "served.rrd"))
         original = rrc.RrdReader(index.parent / "recordings" / f"{name}.rrd")
         again = rrc.RrdReader(tmp_path / "served.rrd")
         assert again.recordings() == original.recordings()
@@ -361,22 +362,24 @@ def test_view_serves_the_report_redirects_into_the_viewer_and_activates_the_blue
         socket.create_connection(("127.0.0.1", site.viewer_port), timeout=1)
 
 
+def _activations(file) -> list[str]:
+    """The blueprint activation commands in an .rrd, as `rerun rrd print` shows them."""
+    text = subprocess.run([str(view._cli_binary()), "rrd", "print", str(file)],
+                          capture_output=True, text=True, check=True).stdout
+    return [line for line in text.splitlines() if "BlueprintActivationCommand" in line]
+
+
 def test_the_activation_is_what_the_served_file_adds(validated, tmp_path):
-    """The served file makes its blueprint active; the file on disk only makes it default."""
+    """The served file makes its blueprint active; the file on disk only makes it default.
+    (The browser test sees the effect, but the web viewer's race does not lose every time
+    without it: this is the deterministic guard.)"""
     _, index = validated
     path = sorted((index.parent / "recordings").glob("*.rrd"))[0]
     from harness.record import with_active_blueprint
 
     (tmp_path / "web.rrd").write_bytes(with_active_blueprint(path))
-    rerun = view._cli_binary()
-
-    def activations(file):
-        text = subprocess.run([str(rerun), "rrd", "print", str(file)], capture_output=True,
-                              text=True, check=True).stdout
-        return [line for line in text.splitlines() if "BlueprintActivationCommand" in line]
-
-    assert [("make_active: false" in a) for a in activations(path)] == [True]
-    assert any("make_active: true" in a for a in activations(tmp_path / "web.rrd"))
+    assert [("make_active: false" in a) for a in _activations(path)] == [True]
+    assert any("make_active: true" in a for a in _activations(tmp_path / "web.rrd"))
 
 
 def test_view_prints_the_url_and_stops_on_ctrl_c_without_a_traceback(validated):

@@ -402,3 +402,17 @@ def test_view_prints_the_url_and_stops_on_ctrl_c_without_a_traceback(validated):
     port = int(url.split(":")[2].split("/")[0])
     with pytest.raises(OSError):
         socket.create_connection(("127.0.0.1", port + 1), timeout=1)
+
+
+def test_view_of_one_recording_serves_it_alone(validated, tmp_path):
+    _, index = validated
+    path = sorted((index.parent / "recordings").glob("*.rrd"))[0]
+    with view.Server(path, 0) as server:
+        site = server.site
+        recording = f"http://127.0.0.1:{site.port}/{path.name}"
+        assert site.url() == view.viewer_url(site.viewer_port, recording)
+        answer = _get(f"http://127.0.0.1:{site.port}/")
+        assert answer.status == 302 and answer.headers["Location"] == site.url()
+        assert _get(recording).status == 200
+        assert _get(f"http://127.0.0.1:{site.port}/../report.json").status == 404
+        assert _get(f"http://127.0.0.1:{site.port}/index.html").status == 302

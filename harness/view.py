@@ -287,8 +287,7 @@ class Server:
                 if probe.connect_ex((HOST, port)) == 0:
                     # Its log is not read from here on: a pipe nobody reads could fill and
                     # block it, so the CLI's stderr goes to a drain thread.
-                    threading.Thread(target=shutil.copyfileobj,
-                                     args=(process.stderr, open(os.devnull, "wb")),
+                    threading.Thread(target=_drain, args=(process.stderr,),
                                      daemon=True).start()
                     return process
             time.sleep(0.05)
@@ -313,6 +312,12 @@ class Server:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _drain(stream) -> None:
+    """Read the CLI's log to the end; the stream closed under it (at _stop) is the end too."""
+    with contextlib.suppress(OSError, ValueError), open(os.devnull, "wb") as sink:
+        shutil.copyfileobj(stream, sink)
 
 
 def _stop(process: subprocess.Popen) -> None:

@@ -121,6 +121,11 @@ def _parser() -> argparse.ArgumentParser:
                           help="subset sampling (default) or plain Monte Carlo")
     estimate.add_argument("--level-size", type=int, metavar="N",
                           help="subset sampling's episodes per level (default budget / 5)")
+    view = commands.add_parser("view", help="serve a report directory or an .rrd on "
+                               "127.0.0.1 with Rerun's web viewer (Ctrl-C stops)")
+    view.add_argument("path", metavar="DIR|FILE.rrd")
+    view.add_argument("--port", type=int, default=9090, metavar="P", help="the page's port; "
+                      "the web viewer takes P+1 (default 9090; 0: any free pair)")
     return parser
 
 
@@ -195,6 +200,8 @@ def _add_campaign(campaign) -> None:
     campaign.add_argument("--png", action="store_true", help="also write the ECDF of the final "
                           "error and, for a sweep, success rate against the swept value")
     campaign.add_argument("--json", metavar="PATH", help="also write the summary here")
+    campaign.add_argument("--html", metavar="DIR", help="also write a report for a browser "
+                          "(the table, figures, worst seeds replayed and recorded) in DIR")
     campaign.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
@@ -213,6 +220,8 @@ def _add_validate(check_suite) -> None:
     check_suite.add_argument("--junit", metavar="PATH", help="also write a JUnit XML report "
                              "(one testcase per check) for CI")
     check_suite.add_argument("--json", metavar="PATH", help="also write the verdicts as JSON")
+    check_suite.add_argument("--html", metavar="DIR", help="also write a report for a browser "
+                             "(verdicts, figures, failing seeds replayed and recorded) in DIR")
     check_suite.add_argument("--out", metavar="DIR", help="keep the campaigns here (resumed "
                              "when run again); default: a temporary directory")
     check_suite.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -240,7 +249,7 @@ def _cmd_campaign(args) -> int:
         requires=args.requires, workers=args.workers, dask=args.dask, out=args.out,
         resume=args.resume,
         radius=args.radius, record=not args.no_record, png=args.png, json_path=args.json,
-        quiet=args.quiet)
+        quiet=args.quiet, html=args.html)
 
 
 def _cmd_falsify(args) -> int:
@@ -262,13 +271,20 @@ def _cmd_estimate(args) -> int:
 def _cmd_validate(args) -> int:
     return validate_command(suite=args.suite, controller=args.controller, seeds=args.seeds,
                             workers=args.workers, dask=args.dask, junit=args.junit,
-                            json_path=args.json, out=args.out, quiet=args.quiet)
+                            json_path=args.json, out=args.out, quiet=args.quiet,
+                            html=args.html)
+
+
+def _cmd_view(args) -> int:
+    from harness.view import command as view_command
+
+    return view_command(path=args.path, port=args.port)
 
 
 COMMANDS = {"list": command_list, "show": command_show, "run": command_run,
             "compare": command_compare, "campaign": _cmd_campaign,
             "validate": _cmd_validate, "check-model": command_check_model,
-            "falsify": _cmd_falsify, "estimate": _cmd_estimate}
+            "falsify": _cmd_falsify, "estimate": _cmd_estimate, "view": _cmd_view}
 
 
 def _message(error: BaseException) -> str:

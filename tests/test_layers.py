@@ -32,8 +32,10 @@ FLOORS = (
     ("harness.record", "harness.plot", "harness.stats", "harness.sequential"),
     ("harness.campaign",),  # 6: many episodes
     ("harness.search",),  # 7: failure search, on the campaign executors
-    ("harness.validate",),  # 8: verdicts on campaigns
-    ("harness.commands", "harness.cli", "harness.__main__"),  # 9: the command line
+    ("harness.validate", "harness.html_report"),  # 8: verdicts on campaigns, their page
+    # 9: the command line (a package's command module is a command: it may write the page)
+    ("harness.commands", "harness.campaign.command", "harness.validate.command",
+     "harness.view", "harness.cli", "harness.__main__"),
 )
 
 # Lines a module or function may have, and the justified exceptions.

@@ -22,7 +22,7 @@ FLAGS = {"seeds": "--seeds", "workers": "--workers", "dask": "--dask", "director
 
 def command(*, suite: str | None, controller: str | None, seeds: int | None,
             workers: int | None, dask: str | None, junit: str | None, json_path: str | None,
-            out: str | None, quiet: bool) -> int:
+            out: str | None, quiet: bool, html: str | None = None) -> int:
     """`python -m harness validate`: 0 when nothing FAILs, 1 when something does.
 
     Bad input (a malformed suite, an unwritable output, a controller that cannot be loaded)
@@ -45,6 +45,10 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
     for path in (junit, json_path):
         if path is not None:
             check_writable(path)
+    if html is not None:
+        from harness.html_report import check_target
+
+        check_target(html)
     with flags_named(FLAGS):
         report = validate(loaded, controller=under_test, seeds=seeds, workers=workers,
                           dask=dask, directory=out, progress=None if quiet else Progress())
@@ -55,4 +59,9 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
     if junit is not None:
         write_text(junit, junit_xml(report))
         print(f"wrote {junit}")
+    if html is not None:
+        from harness.html_report import write_validate_report
+
+        print(f"wrote {write_validate_report(html, report)}  (open it from disk, or: "
+              f"python -m harness view {html})")
     return 1 if report.failed else 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from xml.etree import ElementTree
 
@@ -13,13 +14,17 @@ from harness.validate.verdicts import FAIL, INCONCLUSIVE, PASS, Verdict
 
 @dataclass(frozen=True)
 class Report:
-    """Attributes: suite, controller (under test), verdicts, elapsed_s, episodes."""
+    """Attributes: suite, controller (under test), verdicts, elapsed_s, episodes; rows (the
+    campaign rows judged) and judged ((configuration, paired one or None, seeds) per verdict),
+    for views that draw what was judged (harness.html_report)."""
 
     suite: Suite
     controller: str
     verdicts: tuple[Verdict, ...]
     elapsed_s: float
     episodes: int
+    rows: object = dataclasses.field(default=None, compare=False, repr=False)
+    judged: tuple = dataclasses.field(default=(), compare=False, repr=False)
 
     def counts(self) -> dict[str, int]:
         return {v: sum(1 for x in self.verdicts if x.verdict == v)

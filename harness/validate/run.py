@@ -54,4 +54,5 @@ def validate(suite: Suite, *, controller: str = DEFAULT_CONTROLLER, seeds: int |
     table = pa.concat_tables(tables, promote_options="permissive")
     verdicts = tuple(judge(check, table, own, span, other) for check, own, other, span in plan)
     return Report(suite=suite, controller=controller, verdicts=verdicts,
-                  elapsed_s=time.perf_counter() - started, episodes=episodes)
+                  elapsed_s=time.perf_counter() - started, episodes=episodes, rows=table,
+                  judged=tuple((own, other, span) for _, own, other, span in plan))

@@ -39,12 +39,17 @@ class Prediction:
     """What a predictive controller expects from the current step on.
 
     Attributes:
-      states: (N + 1, 4) predicted states, states[0] the measured state.
+      states: (N + 1, 4) predicted states, states[0] the measured state (or the controller's
+        estimate of it, when it filters the measurement).
       controls: (N, 2) planned controls, controls[0] the one applied.
+      disturbance: (2,) the push [m/s^2] the plan expects to act on the robot besides its
+        controls, as the controller estimated it (the offset-free MPC), or None when the
+        controller models none. Recordings draw it beside the true push.
     """
 
     states: np.ndarray
     controls: np.ndarray
+    disturbance: np.ndarray | None = None
 
 
 @runtime_checkable

@@ -129,7 +129,7 @@ def estimate(scenario, *, twin: bool = False, record: bool = True) -> Estimate:
                 + calls * CALL_SECONDS)]
     N = float(scenario.mpc.horizon)
     call_bytes = CALL_BYTES
-    if scenario.controller == "mpc":
+    if scenario.controller in ("mpc", "mpc-offset-free"):
         memory.append(("mpc.horizon", f"mpc.horizon={scenario.mpc.horizon}: the condensed "
                        f"MPC's (2N)^2 and (4N)(2N) matrices", MPC_BYTES_PER_N2 * N * N))
         call_bytes += 8 * (6 * N + 4)  # each call keeps its predicted states and controls

@@ -9,7 +9,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from controllers.base import Controller
-from controllers.mpc import MPC
+from controllers.mpc import MPC, MPCConfig
 from controllers.trajectory import OpenLoop, Plan, TrajectoryError, plan_trajectory
 from controllers.tvlqr import TVLQR
 from harness.plants import Plant
@@ -103,9 +103,22 @@ def controller_factory(scenario: Scenario, plan: Plan | None) -> Callable[[], Co
         return lambda: OpenLoop(plan)
     if name == "tvlqr":
         return lambda: TVLQR(plan)
-    if name == "mpc":
-        return lambda: MPC(scenario.mpc)
+    if name in ("mpc", "mpc-offset-free"):
+        config = mpc_config(scenario)
+        return lambda: MPC(config)
     return load_factory(name)
+
+
+def mpc_config(scenario: Scenario) -> MPCConfig:
+    """The MPC's options as the scenario runs it: "mpc-offset-free" is "mpc" with
+    mpc.offset_free=true, and an offset-free filter whose mpc.measurement_std is null measures
+    with the scenario's sensor.noise_std (the controller sees only the task and its options)."""
+    config = scenario.mpc
+    if scenario.controller == "mpc-offset-free":
+        config = replace(config, offset_free=True)
+    if config.offset_free and config.measurement_std is None:
+        config = replace(config, measurement_std=scenario.sensor.noise_std)
+    return config
 
 
 def load_factory(spec: str) -> Callable[[], Controller]:

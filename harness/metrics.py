@@ -73,7 +73,26 @@ def summary(episode: Episode, task: Task) -> dict:
                        "max": int(episode.wait_steps.max())},
         "steps": len(episode.times),
         "physics_steps": len(episode.physics_controls),
+        "disturbance_estimate": disturbance_estimate(episode, task),
     }
+
+
+def disturbance_estimate(episode: Episode, task: Task) -> dict:
+    """The push the controller estimated (Prediction.disturbance, m/s^2), for the offset-free
+    MPC: the last estimate, its largest norm, and the calls at which it exceeded a_max, where
+    no control can cancel it and the controller planned for the most the bound allows. Fixed
+    keys, null for a controller that estimates none, so a campaign's columns never depend on
+    the controller."""
+    estimates = [p.disturbance for p in episode.predictions
+                 if p is not None and p.disturbance is not None]
+    if not estimates:
+        return {"final_x": None, "final_y": None, "final_norm": None, "max_norm": None,
+                "saturated_steps": None}
+    norms = np.linalg.norm(np.asarray(estimates, dtype=float), axis=1)
+    return {"final_x": float(estimates[-1][0]), "final_y": float(estimates[-1][1]),
+            "final_norm": float(norms[-1]),
+            "max_norm": float(norms.max()),
+            "saturated_steps": int(np.count_nonzero(norms > task.a_max))}
 
 
 def _stats(values: np.ndarray) -> dict:

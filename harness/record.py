@@ -36,6 +36,7 @@ APPLICATION_ID = "freeflyer-harness"
 CONTROL_ARROW = 0.25  # m per m/s^2
 WIND_ARROW = 0.1  # m per N
 AIR_ARROW = 0.2  # m per m/s: a 2.5 m/s breeze draws half a metre
+PUSH_ARROW = 0.4  # m per N: the offset-free MPC's estimate of mpc-air's ~1.3 N drag, half a metre
 # Encoding an mpc-wind recording takes ~10 ms: a flush still busy after this long is stuck.
 FLUSH_TIMEOUT = 30.0  # s
 PACKAGES = ("freeflyer-harness", "mujoco", "numpy", "cvxpy", "clarabel", "rerun-sdk")
@@ -46,6 +47,8 @@ HORIZON = [240, 120, 30]
 CONTROL = [220, 50, 50]
 WIND = [40, 160, 90]
 AIR = [90, 200, 230]
+PUSH = [[180, 180, 180], [110, 110, 110]]  # x, y; the arrow takes the first
+PUSH_ESTIMATE = [[230, 60, 230], [150, 70, 250]]
 LIMIT = [230, 230, 230]
 
 
@@ -121,6 +124,26 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
                                         vectors=AIR_ARROW * episode.weather.air[calls]))
         recording.log(f"{root}/world/air", rr.Arrows2D.from_fields(colors=AIR, radii=0.02),
                       static=True)
+    pushes = _pushes(run)
+    if pushes is not None:
+        # The offset-free MPC's estimated push beside the push the model lacked over each hold
+        # (from the true states), both as forces at PUSH_ARROW, so the observer's convergence
+        # shows in the view and in the series below.
+        estimated, true = pushes
+        for name, vectors, colors, label, width in (
+                ("push_estimate", estimated, PUSH_ESTIMATE, "estimated push", 2.5),
+                ("push", true, PUSH, "push over the hold", 1.0)):
+            recording.send_columns(
+                f"{root}/world/{name}", indexes=[call_time, call_step],
+                columns=rr.Arrows2D.columns(origins=robot, vectors=PUSH_ARROW * vectors))
+            recording.log(f"{root}/world/{name}", rr.Arrows2D.from_fields(colors=colors[0],
+                                                                         radii=0.025),
+                          static=True)
+            recording.send_columns(f"{root}/disturbance/{name}", indexes=[call_time, call_step],
+                                   columns=rr.Scalars.columns(scalars=vectors))
+            recording.log(f"{root}/disturbance/{name}",
+                          rr.SeriesLines(names=[f"{label} F_x [N]", f"{label} F_y [N]"],
+                                         colors=colors, widths=[width, width]), static=True)
     strips = _horizons(run)
     if strips is not None:
         if len({strip.shape for strip in strips}) == 1:
@@ -198,6 +221,23 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
                       static=True)
 
 
+def _pushes(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
+    """((n, 2) estimated, (n, 2) true) push in N at each call, or None unless every call's
+    Prediction carries an estimate. The true push is what moved the robot over the hold
+    besides its control: sim.mass ((v_next - v) / tau - u), tau the hold (replan_every
+    physics steps): the kick, gust or drag (and any actuation the planner did not expect)."""
+    predictions = run.episode.predictions
+    if not predictions or any(p is None or p.disturbance is None for p in predictions):
+        return None
+    episode, mass = run.episode, run.scenario.sim.mass
+    n = len(episode.times)
+    tau = episode.replan_every * run.scenario.sim.timestep
+    velocities = episode.states[:, 2:]
+    true = mass * ((velocities[1:n + 1] - velocities[:n]) / tau - episode.controls[:n])
+    estimated = mass * np.array([p.disturbance for p in predictions], dtype=float)
+    return estimated, true
+
+
 def _horizons(run: Run) -> list[np.ndarray] | None:
     """The predicted path (N + 1, 2) of every controller call, or None unless every call
     made a prediction (a horizon missing at some steps would be a misleading picture)."""
@@ -224,6 +264,8 @@ def _run_views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bo
     base = _root(prefix)
     title = f"{run.scenario.name} ({run.scenario.controller}, {run.scenario.sim.plant})"
     shown = "path and plan" if _horizons(run) is None else "path, plan, MPC horizon"
+    if _pushes(run) is not None:
+        shown += ", estimated push (magenta) beside the push over each hold (grey)"
     if run.plan is None:
         shown = shown.replace("plan", "no feasible plan", 1)
     if run.episode.divergence is not None:
@@ -239,8 +281,12 @@ def _run_views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bo
                                  origin=f"{base}/control")
     if compact:
         return [world, control]
+    pushes = [] if _pushes(run) is None else [
+        rrb.TimeSeriesView(name="push the model lacks [N]: estimated and over each hold",
+                           origin=f"{base}/disturbance")]
     return [world, control,
             rrb.TimeSeriesView(name="wind: force [N], air [m/s]", origin=f"{base}/wind"),
+            *pushes,
             rrb.TimeSeriesView(name="distance to goal [m]", origin=f"{base}/error"),
             rrb.TimeSeriesView(name="one-step model residual (and twin difference)",
                                origin=f"{base}/residual"),

@@ -21,7 +21,7 @@ from controllers.task import Task
 MODELS_DIR = Path(__file__).resolve().parent.parent / "models"
 PLANTS = ("mujoco", "analytic")
 INTEGRATORS = ("rk4", "euler", "implicit", "implicitfast")
-BUILTIN_CONTROLLERS = ("open-loop", "tvlqr", "mpc")
+BUILTIN_CONTROLLERS = ("open-loop", "tvlqr", "mpc", "mpc-offset-free")
 GUSTS = ("none", "force", "air")
 LATENCIES = ("none", "measured")
 MAX_CPU_FACTOR = 1e6
@@ -210,10 +210,11 @@ class Scenario:
       name, description: shown by `list` and `show`.
       task: the problem (start, goal, bounds, weights, dt, wind covariance).
       controller: "open-loop" (execute the trajectory plan), "tvlqr" (track the plan with
-        time-varying LQR feedback), "mpc" (the seed's MPC, options in `mpc`), or
-        "module:factory" for a user's controller, `factory()` returning an object with
-        reset(task) and act(t, x).
-      mpc: options of the "mpc" controller.
+        time-varying LQR feedback), "mpc" (the seed's MPC, options in `mpc`),
+        "mpc-offset-free" (the same with mpc.offset_free=true), or "module:factory" for a
+        user's controller, `factory()` returning an object with reset(task) and act(t, x).
+      mpc: options of the "mpc" and "mpc-offset-free" controllers; mpc.measurement_std=null
+        (the default) is the sensor's noise_std (harness.experiment.mpc_config).
       sim: the plant.
       wind: correlated wind (gusts as force, or air through MuJoCo's fluid model).
       timing: delay and compute latency between the controller and the actuator.

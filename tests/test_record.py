@@ -488,3 +488,35 @@ def test_air_arrows_are_the_air_velocity_at_each_call_a_fifth_metre_per_unit(tmp
     _, origins = series(batches["/world/air"], "Arrows2D:origins")
     np.testing.assert_allclose(np.array(origins).reshape(-1, 2), run.episode.states[:-1, :2],
                                rtol=FLOAT32, atol=FLOAT32)
+
+
+def test_the_offset_free_estimate_is_drawn_beside_the_push_it_estimates(tmp_path):
+    """A constant push of (1, -0.5) m/s^2 on the analytic plant: the push over each hold,
+    mass * ((v_next - v) / tau - u), is that force at every call, to rounding of the states
+    (1e-12 m/s over 0.1 s); the estimate is the controller's Prediction.disturbance times the
+    mass; both as series and as arrows at the robot, PUSH_ARROW m per N. Without the
+    estimator (plain MPC) neither entity is written."""
+    from harness.record import PUSH_ARROW
+
+    base = ["sim.plant=analytic", "wind.gusts=force", "wind.mean=[1, -0.5]", "wind.std=0",
+            "task.wind_covariance=0", "steps=20"]
+    run = run_scenario(scenarios.with_overrides(scenarios.get("mpc-wind"),
+                                                base + ["controller=mpc-offset-free"]), seed=0)
+    path = tmp_path / "free.rrd"
+    write_recording(path, [run])
+    batches, _ = read(path)
+    estimates = np.array([p.disturbance for p in run.episode.predictions])
+    _, values = series(batches["/disturbance/push_estimate"], "Scalars:scalars")
+    np.testing.assert_allclose(np.array(values), estimates, rtol=1e-12, atol=1e-12)
+    _, values = series(batches["/disturbance/push"], "Scalars:scalars")
+    np.testing.assert_allclose(np.array(values), np.tile([1.0, -0.5], (20, 1)), atol=1e-9)
+    _, vectors = series(batches["/world/push_estimate"], "Arrows2D:vectors")
+    np.testing.assert_allclose(np.array(vectors).reshape(-1, 2), PUSH_ARROW * estimates,
+                               rtol=FLOAT32, atol=FLOAT32)
+    _, origins = series(batches["/world/push"], "Arrows2D:origins")
+    np.testing.assert_allclose(np.array(origins).reshape(-1, 2), run.episode.states[:-1, :2],
+                               rtol=FLOAT32, atol=FLOAT32)
+    plain = run_scenario(scenarios.with_overrides(scenarios.get("mpc-wind"), base), seed=0)
+    write_recording(tmp_path / "plain.rrd", [plain])
+    batches, _ = read(tmp_path / "plain.rrd")
+    assert not any(entity.startswith(("/disturbance", "/world/push")) for entity in batches)

@@ -15,6 +15,8 @@ Modules, one idea each:
   condensed   the problem in the controls alone, 1/2 U'HU + q'U with ||u_t|| <= a_max;
   active_set  the certified solve: Newton on the KKT equations of an active set (polish);
   solvers     the ways of solving one step (Clarabel fast path, CVXPY reference);
+  estimator   offset-free MPC: the disturbance-augmented model, its steady-state Kalman
+              filter (DisturbanceEstimator) and the target that cancels the estimated push;
   controller  the receding-horizon loop (MPC, MPCConfig), which warm-starts each step from
               the previous one.
 """
@@ -23,6 +25,7 @@ from controllers.mpc.active_set import polish
 from controllers.mpc.condensed import CondensedProblem, condense, terminal_weight
 from controllers.mpc.config import BACKENDS, TERMINALS, MPCConfig
 from controllers.mpc.controller import MPC
+from controllers.mpc.estimator import DisturbanceEstimator, check_detectable, target
 from controllers.mpc.solvers import (
     ClarabelSolver,
     CvxpySolver,
@@ -34,6 +37,6 @@ from controllers.mpc.solvers import (
 
 __all__ = [
     "BACKENDS", "MPC", "TERMINALS", "ClarabelSolver", "CondensedProblem", "CvxpySolver",
-    "MPCConfig", "Solution", "Solver", "WarmStart", "condense", "make_solver", "polish",
-    "terminal_weight",
+    "DisturbanceEstimator", "MPCConfig", "Solution", "Solver", "WarmStart", "check_detectable",
+    "condense", "make_solver", "polish", "target", "terminal_weight",
 ]

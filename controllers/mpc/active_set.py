@@ -80,6 +80,38 @@ def polish_from(problem: CondensedProblem, x0: np.ndarray, goal: np.ndarray, U: 
     return q, None
 
 
+def polish_from_offset(problem: CondensedProblem, x0: np.ndarray, goal: np.ndarray,
+                       disturbance: np.ndarray, steady: np.ndarray, U: np.ndarray,
+                       multipliers: np.ndarray
+                       ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
+    """polish_from() for the offset-free MPC: q = F_x x0 + F_g goal + F_d d + F_s u_s in the
+    same compiled call (d (2,) the estimated push, u_s (2,) the target's control)."""
+    n = U.size
+    q = np.empty(n)
+    U_out = np.empty(n)
+    multipliers_out = np.empty(multipliers.size)
+    if _solve_from_offset(problem.H, problem.H_inverse, problem.F_x, problem.F_offset, x0, goal,
+                          disturbance, steady, float(problem.a_max), U, multipliers, q, U_out,
+                          multipliers_out, KKT_RTOL, NEWTON_STEPS):
+        return q, (U_out, multipliers_out)
+    return q, None
+
+
+@njit(cache=True)
+def _solve_from_offset(H, H_inverse, F_x, F_offset, x0, goal, d, u_s, a, U0, multipliers0, q,
+                       U, multipliers, rtol, max_steps):
+    for k in range(q.size):  # q = F_x x0 + [F_g, F_d, F_s] [goal; d; u_s]
+        total = 0.0
+        for j in range(x0.size):
+            total += F_x[k, j] * x0[j]
+        for j in range(goal.size):
+            total += F_offset[k, j] * goal[j]
+        for j in range(2):
+            total += F_offset[k, goal.size + j] * d[j] + F_offset[k, goal.size + 2 + j] * u_s[j]
+        q[k] = total
+    return _solve(H, H_inverse, q, a, U0, multipliers0, U, multipliers, rtol, max_steps)
+
+
 @njit(cache=True)
 def _solve_from(H, H_inverse, F_x, F_g, x0, goal, a, U0, multipliers0, q, U, multipliers,
                 rtol, max_steps):

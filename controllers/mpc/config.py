@@ -3,11 +3,15 @@ every module that reads them (condensed, solvers, controller), so nothing import
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
 TERMINALS = ("seed", "dare")
 BACKENDS = ("clarabel", "cvxpy")
 DISCOUNT_FLOOR = 1e-12
+# The seed's wind: velocity kicks of variance 0.1 (m/s)^2 per interval on each axis.
+SEED_KICK_STD = math.sqrt(0.1)  # m/s
 
 @dataclass(frozen=True)
 class MPCConfig:
@@ -24,6 +28,19 @@ class MPCConfig:
       warm_start: start each step's certified solve from the previous step's solution (the
         result is the same optimum; off, every step runs the interior-point solver). The
         reference backend ignores it.
+      offset_free: estimate a constant push d (an acceleration, B_d = B) with a steady-state
+        Kalman filter of the disturbance-augmented model and plan against it, steering to the
+        target (x_s, u_s) = (goal, -d) (controllers/mpc/estimator.py). Off: the seed's MPC.
+      disturbance_std: [m/s^2] std of the push's change per interval dt (d a random walk):
+        how fast the filter lets its estimate move. With the velocity noise kick_std the
+        estimate's time constant is kick_std / disturbance_std seconds (README); the default
+        0.3 makes it ~1 s, one horizon: a push that lasts longer than a plan is learnt.
+      kick_std: [m/s] std per interval dt of the white velocity noise the filter expects
+        (continuous white acceleration of density kick_std^2 / dt): the seed's kicks,
+        sqrt(0.1), by default.
+      measurement_std: [px, py, vx, vy] std of the measurement noise (a number for all four),
+        or None: the harness sets it from the scenario's sensor.noise_std, so the filter's
+        measurement model is the sensor's; stds below MEASUREMENT_FLOOR count as it.
     """
 
     horizon: int = 10
@@ -31,6 +48,10 @@ class MPCConfig:
     terminal: str = "seed"
     backend: str = "clarabel"
     warm_start: bool = True
+    offset_free: bool = False
+    disturbance_std: float = 0.3
+    kick_std: float = SEED_KICK_STD
+    measurement_std: Any = None
 
     def __post_init__(self):
         if isinstance(self.horizon, bool) or not isinstance(self.horizon, int) \
@@ -54,3 +75,22 @@ class MPCConfig:
                              f"got {self.backend!r}")
         if not isinstance(self.warm_start, bool):
             raise ValueError(f"mpc.warm_start must be true or false, got {self.warm_start!r}")
+        if not isinstance(self.offset_free, bool):
+            raise ValueError(f"mpc.offset_free must be true or false, got {self.offset_free!r}")
+        for name in ("disturbance_std", "kick_std"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) \
+                    or not math.isfinite(value) or value <= 0:
+                raise ValueError(f"mpc.{name} must be a finite number > 0, got {value!r}")
+        if self.measurement_std is not None:
+            object.__setattr__(self, "measurement_std", _stds(self.measurement_std))
+
+
+def _stds(value: Any) -> tuple[float, float, float, float]:
+    """mpc.measurement_std as 4 floats >= 0; a number counts for all four."""
+    values = list(value) if isinstance(value, (list, tuple)) else [value] * 4
+    if len(values) != 4 or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                   and math.isfinite(v) and v >= 0 for v in values):
+        raise ValueError(f"mpc.measurement_std must be null, a number or 4 numbers >= 0 "
+                         f"([px, py, vx, vy]), got {value!r}")
+    return tuple(float(v) for v in values)

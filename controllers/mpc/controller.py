@@ -10,6 +10,7 @@ import numpy as np
 
 from controllers.base import Prediction, SolveInfo, SolveStatus
 from controllers.mpc.config import MPCConfig
+from controllers.mpc.estimator import DisturbanceEstimator, target
 from controllers.mpc.solvers import WarmStart, make_solver
 from controllers.task import Task
 
@@ -31,6 +32,14 @@ class MPC:
     when there is no previous plan; last_solve reports FAILED and the harness counts it, and
     the next step starts cold.
 
+    With config.offset_free, every call first runs the disturbance estimator (a steady-state
+    Kalman filter of the model augmented with a constant push d, controllers/mpc/estimator.py)
+    on the measurement and the control held since the previous call; the step is then solved
+    from the estimated state, predicting with d and weighing the controls about the target's
+    u_s = -d (clipped to the bound). The Prediction carries d; a step whose ||d|| exceeds
+    a_max (no control cancels it) says so in last_solve.detail ("target saturated") and is
+    counted by the harness (Prediction.disturbance against the task's a_max).
+
     Args:
       config: MPCConfig.
       solver_factory: builds the Solver at reset; for tests that inject failures.
@@ -41,6 +50,7 @@ class MPC:
         self._solver_factory = solver_factory
         self.prediction: Prediction | None = None
         self.last_solve: SolveInfo | None = None
+        self.estimator: DisturbanceEstimator | None = None  # built at reset when offset-free
 
     def reset(self, task: Task) -> None:
         # Building the problem costs ~3 ms; a controller reused over seeds keeps it.
@@ -48,6 +58,10 @@ class MPC:
             self.task = task
             self.solver = self._solver_factory(task, self.config)
             self.problem = self.solver.problem
+            self.estimator = (DisturbanceEstimator(task, self.config) if self.config.offset_free
+                              else None)
+        if self.estimator is not None:
+            self.estimator.reset()
         self.prediction = None
         self.last_solve = None
         self._previous: np.ndarray | None = None
@@ -55,7 +69,16 @@ class MPC:
 
     def act(self, t: float, x: np.ndarray) -> np.ndarray:
         started = time.perf_counter()
-        solution = self.solver.solve(x, self.task.x_goal, warm=self._warm_start(t))
+        if self.estimator is None:
+            disturbance = None
+            solution = self.solver.solve(x, self.task.x_goal, warm=self._warm_start(t))
+        else:
+            held = None if self._previous is None else self._previous[0]
+            estimate = self.estimator.update(t, x, held)
+            x, disturbance = estimate[:4].copy(), estimate[4:].copy()
+            goal, steady, saturated = target(self.task.x_goal, disturbance, self.task.a_max)
+            solution = self.solver.solve(x, goal, warm=self._warm_start(t),
+                                         offset=(disturbance, steady))
         elapsed = time.perf_counter() - started
         if solution.ok:
             controls = solution.controls
@@ -67,8 +90,11 @@ class MPC:
             status, method = SolveStatus.FAILED, "fallback"
             self._warm = None  # the fallback plan is no optimum to start from
         self._previous = controls
-        self.prediction = _Planned(self.problem, x, controls)
-        self.last_solve = SolveInfo(status=status, solve_time=elapsed, detail=solution.detail,
+        self.prediction = _Planned(self.problem, x, controls, disturbance)
+        detail = solution.detail
+        if disturbance is not None and saturated:
+            detail += "; target saturated: ||d|| > a_max, no control cancels the push"
+        self.last_solve = SolveInfo(status=status, solve_time=elapsed, detail=detail,
                                     method=method)
         return controls[0]
 
@@ -99,8 +125,10 @@ class _Planned(Prediction):
     more than the solve. A plain Prediction once pickled, and equal to one in every read.
     """
 
-    def __init__(self, problem, x0: np.ndarray, controls: np.ndarray):
+    def __init__(self, problem, x0: np.ndarray, controls: np.ndarray,
+                 disturbance: np.ndarray | None = None):
         object.__setattr__(self, "controls", controls)
+        object.__setattr__(self, "disturbance", disturbance)
         object.__setattr__(self, "_source", (problem, x0.copy()))
 
     @property
@@ -108,9 +136,9 @@ class _Planned(Prediction):
         states = self.__dict__.get("_states")
         if states is None:
             problem, x0 = self._source
-            states = problem.predict(x0, self.controls.reshape(-1))
+            states = problem.predict(x0, self.controls.reshape(-1), self.disturbance)
             object.__setattr__(self, "_states", states)
         return states
 
     def __reduce__(self):
-        return Prediction, (self.states, self.controls)
+        return Prediction, (self.states, self.controls, self.disturbance)

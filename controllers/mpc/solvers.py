@@ -12,7 +12,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from controllers.mpc.active_set import polish, polish_from
+from controllers.mpc.active_set import polish, polish_from, polish_from_offset
 from controllers.mpc.condensed import CondensedProblem, condense, terminal_weight
 from controllers.mpc.config import MPCConfig
 from controllers.task import Task
@@ -68,9 +68,11 @@ class Solver(Protocol):
 
     problem: CondensedProblem
 
-    def solve(self, x0: np.ndarray, goal: np.ndarray, *,
-              warm: WarmStart | None = None) -> Solution:
-        """Solve from state x0 (4,) towards goal (4,); `warm` is a guess a solver may use."""
+    def solve(self, x0: np.ndarray, goal: np.ndarray, *, warm: WarmStart | None = None,
+              offset: tuple[np.ndarray, np.ndarray] | None = None) -> Solution:
+        """Solve from state x0 (4,) towards goal (4,); `warm` is a guess a solver may use;
+        offset = (d (2,), u_s (2,)): predict with the push d and weigh the controls about u_s
+        (the offset-free MPC), None for the seed's problem."""
         ...
 
 
@@ -81,9 +83,11 @@ class ClarabelSolver:
 
     With a warm start, the certified active-set solve is tried from it first; Clarabel runs
     only when that cannot certify the optimum, so the result is the same optimum either way.
+    offset=True also loads the offset-free MPC's variant of the compiled solve at set-up (its
+    linear term adds F_d d + F_s u_s: the same solve, with 4 more inputs).
     """
 
-    def __init__(self, problem: CondensedProblem):
+    def __init__(self, problem: CondensedProblem, *, offset: bool = False):
         self.problem = problem
         N = problem.horizon
         # ||u_t|| <= a_max as s = b - A U in the cone {(s0, s1, s2): ||(s1, s2)|| <= s0}:
@@ -108,15 +112,24 @@ class ClarabelSolver:
         # The compiled solve loads (or compiles) on its first call, ~0.2-0.3 s: here, once per
         # task in the set-up, not inside the first control step's timing.
         polish_from(problem, np.zeros(4), np.zeros(4), np.zeros(2 * N), np.zeros(N))
+        if offset:  # the offset-free MPC's variant of it, likewise
+            polish_from_offset(problem, np.zeros(4), np.zeros(4), np.zeros(2), np.zeros(2),
+                               np.zeros(2 * N), np.zeros(N))
 
-    def solve(self, x0: np.ndarray, goal: np.ndarray, *,
-              warm: WarmStart | None = None) -> Solution:
+    def solve(self, x0: np.ndarray, goal: np.ndarray, *, warm: WarmStart | None = None,
+              offset: tuple[np.ndarray, np.ndarray] | None = None) -> Solution:
         if warm is None:
-            q = self.problem.linear_term(x0, goal)
+            q = self.problem.linear_term(x0, goal, offset)
         else:
-            q, certified = polish_from(self.problem, _vector(x0), _vector(goal),
-                                       _vector(warm.controls).reshape(-1),
-                                       _vector(warm.multipliers))
+            if offset is None:
+                q, certified = polish_from(self.problem, _vector(x0), _vector(goal),
+                                           _vector(warm.controls).reshape(-1),
+                                           _vector(warm.multipliers))
+            else:  # the same compiled solve, its linear term with the push and the target
+                q, certified = polish_from_offset(self.problem, _vector(x0), _vector(goal),
+                                                  _vector(offset[0]), _vector(offset[1]),
+                                                  _vector(warm.controls).reshape(-1),
+                                                  _vector(warm.multipliers))
             if certified is not None:
                 U, multipliers = certified
                 return Solution(True, U.reshape(-1, 2), multipliers, "certified from warm start",
@@ -144,22 +157,29 @@ class CvxpySolver:
         N, mu = config.horizon, config.discount
         self.x0 = cp.Parameter(4, name="x0")
         self.goal = cp.Parameter(4, name="goal")
+        # The offset-free MPC's push and steady control (zero for the seed's problem).
+        self.disturbance = cp.Parameter(2, name="d", value=np.zeros(2))
+        self.steady_control = cp.Parameter(2, name="u_s", value=np.zeros(2))
         self.X = X = cp.Variable((N + 1, 4), name="x")
         self.U = cp.Variable((N, 2), name="u")
         stage = np.sqrt(mu ** np.arange(N))[:, None]  # mu^t on squared terms
         error = X[:N] - cp.reshape(self.goal, (1, 4), order="C")
+        effort = self.U - cp.reshape(self.steady_control, (1, 2), order="C")
+        pushed = self.U + cp.reshape(self.disturbance, (1, 2), order="C")
         objective = (cp.sum_squares(cp.multiply(stage, error @ weight_root(task.Q)))
-                     + cp.sum_squares(cp.multiply(stage, self.U @ weight_root(task.R)))
+                     + cp.sum_squares(cp.multiply(stage, effort @ weight_root(task.R)))
                      + cp.sum_squares((X[N] - self.goal) @ weight_root(terminal_weight(task,
                                                                                       config))))
         self.bound = cp.norm(self.U, 2, axis=1) <= task.a_max
-        constraints = [X[0] == self.x0, X[1:] == X[:-1] @ A.T + self.U @ B.T, self.bound]
+        constraints = [X[0] == self.x0, X[1:] == X[:-1] @ A.T + pushed @ B.T, self.bound]
         self.cvxpy_problem = cp.Problem(cp.Minimize(objective), constraints)
         assert self.cvxpy_problem.is_dpp(), "the reference MPC must be DPP"
 
-    def solve(self, x0: np.ndarray, goal: np.ndarray, *,
-              warm: WarmStart | None = None) -> Solution:
+    def solve(self, x0: np.ndarray, goal: np.ndarray, *, warm: WarmStart | None = None,
+              offset: tuple[np.ndarray, np.ndarray] | None = None) -> Solution:
         self.x0.value, self.goal.value = x0, goal
+        self.disturbance.value, self.steady_control.value = (
+            (np.zeros(2), np.zeros(2)) if offset is None else offset)
         N = self.problem.horizon
         try:
             self.cvxpy_problem.solve(solver=cp.CLARABEL, canon_backend=cp.SCIPY_CANON_BACKEND)
@@ -170,8 +190,8 @@ class CvxpySolver:
             return Solution(False, np.zeros((N, 2)), np.zeros(N), status)
         U = self.U.value.reshape(-1)
         multipliers = np.asarray(self.bound.dual_value).reshape(-1)
-        return _refined(self.problem, self.problem.linear_term(x0, goal), U, multipliers, status,
-                        "cvxpy")
+        return _refined(self.problem, self.problem.linear_term(x0, goal, offset), U,
+                        multipliers, status, "cvxpy")
 
 
 def _refined(problem, q, U, multipliers, status, method) -> Solution:
@@ -194,5 +214,5 @@ def _vector(x) -> np.ndarray:
 def make_solver(task: Task, config: MPCConfig) -> Solver:
     problem = condense(task, config)
     if config.backend == "clarabel":
-        return ClarabelSolver(problem)
+        return ClarabelSolver(problem, offset=config.offset_free)
     return CvxpySolver(task, config, problem)

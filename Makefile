@@ -13,9 +13,11 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 # What the controllers do (side by side), then whether the report's claims hold (verdicts).
+# A FAIL verdict (exit 1: the seed's MPC fails the steady-breeze check, by design) is a finding
+# that `make run` prints, not an error of it; bad input (exit 2) still stops it.
 run: $(VENV)/.installed
 	$(PY) -m harness compare lqr-nominal lqr-wind mpc-wind
-	$(PY) -m harness validate --quiet
+	$(PY) -m harness validate --quiet || test $$? -eq 1
 
 lint: $(VENV)/.installed
 	$(PY) -m ruff check .

@@ -237,13 +237,27 @@ def test_a_malformed_suite_is_one_line_naming_the_check_and_field_and_exit_2(
     assert message in err and err.count("\n") == 1, err
 
 
+STEADY_BREEZE = "holds on in a steady breeze without an offset downwind"
+
+
 @pytest.mark.slow
-def test_the_shipped_mpc_passes_the_default_suite(capsys):
+@pytest.mark.parametrize("controller", ["mpc", "mpc-offset-free"])
+def test_the_shipped_mpcs_pass_the_default_suite_but_for_the_breeze_the_seeds_cannot(
+        controller):
     """Every check of the shipped suite on 20 seeds (the suite's own use 30-100): the shipped
-    thresholds sit ~3 interval half-widths from the MPC's measured statistics even at 20."""
-    assert main(["validate", "--seeds", "20", "--quiet", "--json", "v.json"]) == 0
+    thresholds sit ~3 interval half-widths from the MPC's measured statistics even at 20. The
+    steady-breeze check is the offset-free MPC's: the seed's MPC ends ~1 m downwind, and at 20
+    seeds its median's interval (~+-0.25 m, sd 0.65 m) stays above the 0.75 m threshold."""
+    code = main(["validate", "--seeds", "20", "--quiet", "--json", "v.json",
+                 "--controller", controller])
     data = json.loads(open("v.json").read())
-    assert {c["verdict"] for c in data["checks"]} == {PASS}
+    verdicts = {c["name"]: c["verdict"] for c in data["checks"]}
+    breeze = verdicts.pop(STEADY_BREEZE)
+    assert set(verdicts.values()) == {PASS}
+    if controller == "mpc":
+        assert (breeze, code) == (FAIL, 1)
+    else:
+        assert (breeze, code) == (PASS, 0)
 
 
 def test_a_value_exactly_at_the_radius_is_a_success():

@@ -1,12 +1,11 @@
-"""Rerun recordings of runs: the only module that imports rerun.
+"""Rerun recordings of runs: streams, the blueprint, the file written whole.
 
 Every run is logged to its own explicit RecordingStream (never the global one), whole series
 at a time with send_columns, and saved with a blueprint built here so that the viewer opens on
 the seed's figures: the path, the plan and the MPC's horizon in 2-D; the controls against
 a_max, the wind, the distance to the goal, solve times and the model residual over time.
 
-Timelines: `sim_time` (a duration; physics-rate and control-rate data) and `step` (the
-controller call index; control-rate data only).
+What each run logs, entity by entity, is harness.record_entities.
 """
 
 from __future__ import annotations
@@ -27,31 +26,14 @@ import rerun as rr
 import rerun.blueprint as rrb
 import rerun.chunk as rrc
 
-from harness import requirements
 from harness.experiment import Run
 from harness.files import OutputError, write_bytes
+from harness.record_entities import _horizons, _pushes, _root, log_run
 
 APPLICATION_ID = "freeflyer-harness"
-# Arrow lengths in the 2-D view, chosen so that a_max and a typical gust (|w| / dt ~ 4 N) both
-# draw about half a metre: 1 m per unit would hide the path under the arrows.
-CONTROL_ARROW = 0.25  # m per m/s^2
-WIND_ARROW = 0.1  # m per N
-AIR_ARROW = 0.2  # m per m/s: a 2.5 m/s breeze draws half a metre
-PUSH_ARROW = 0.4  # m per N: the offset-free MPC's estimate of mpc-air's ~1.3 N drag, half a metre
 # Encoding an mpc-wind recording takes ~10 ms: a flush still busy after this long is stuck.
 FLUSH_TIMEOUT = 30.0  # s
 PACKAGES = ("freeflyer-harness", "mujoco", "numpy", "cvxpy", "clarabel", "rerun-sdk")
-
-EXECUTED = [70, 130, 230]
-PLANNED = [150, 150, 150]
-HORIZON = [240, 120, 30]
-CONTROL = [220, 50, 50]
-WIND = [40, 160, 90]
-AIR = [90, 200, 230]
-PUSH = [[180, 180, 180], [110, 110, 110]]  # x, y; the arrow takes the first
-PUSH_ESTIMATE = [[230, 60, 230], [150, 70, 250]]
-LIMIT = [230, 230, 230]
-REQUIREMENT = [200, 60, 200]
 
 
 @functools.cache  # reading package metadata costs ~7 ms, a third of a recording
@@ -63,235 +45,6 @@ def versions() -> dict[str, str]:
         except importlib.metadata.PackageNotFoundError:
             found[name] = "not installed"
     return found
-
-
-def _root(prefix: str) -> str:
-    """The entity root of a run: "" (the recording's root) or "/<prefix>"."""
-    return f"/{prefix}" if prefix else ""
-
-
-def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> None:
-    """Log one run's arrays under /<prefix> (the root when prefix is empty)."""
-    root = _root(prefix)
-    episode, task = run.episode, run.scenario.task
-    sim_time = rr.TimeColumn("sim_time", duration=episode.physics_times)
-    call_time = rr.TimeColumn("sim_time", duration=episode.times)
-    call_step = rr.TimeColumn("step", sequence=np.arange(len(episode.times)))
-    positions = episode.physics_states[:, :2]
-
-    # 2-D world: static references, the path at physics rate (shown as a trail up to the time
-    # cursor), then what changes at each controller call: robot, arrows, MPC horizon.
-    if run.plan is not None:
-        recording.log(f"{root}/world/plan",
-                      rr.LineStrips2D(run.plan.states[None, :, :2], colors=PLANNED, radii=0.015,
-                                      labels="trajectory plan"), static=True)
-    start_label = "start" if run.plan is not None else "start (no feasible reference plan)"
-    recording.log(f"{root}/world/start", rr.Points2D([task.x_start[:2]], radii=0.08,
-                                                       colors=[60, 60, 60], labels=start_label),
-                  static=True)
-    recording.log(f"{root}/world/goal", rr.Points2D([task.x_goal[:2]], radii=0.08,
-                                                      colors=[20, 150, 20], labels="goal"),
-                  static=True)
-    recording.log(f"{root}/world/executed", rr.LineStrips2D(positions[None], colors=EXECUTED + [90],
-                                                              radii=0.01), static=True)
-    recording.send_columns(f"{root}/world/path", indexes=[sim_time],
-                           columns=rr.Points2D.columns(positions=positions))
-    recording.log(f"{root}/world/path", rr.Points2D.from_fields(radii=0.02, colors=EXECUTED),
-                  static=True)
-    robot = episode.states[:-1, :2]
-    recording.send_columns(f"{root}/world/robot", indexes=[call_time, call_step],
-                           columns=rr.Points2D.columns(positions=robot))
-    recording.log(f"{root}/world/robot", rr.Points2D.from_fields(radii=0.1, colors=EXECUTED),
-                  static=True)
-    recording.send_columns(
-        f"{root}/world/control", indexes=[call_time, call_step],
-        columns=rr.Arrows2D.columns(origins=robot, vectors=CONTROL_ARROW * episode.controls))
-    recording.log(f"{root}/world/control", rr.Arrows2D.from_fields(colors=CONTROL, radii=0.02),
-                  static=True)
-    interval_starts = episode.physics_times[:-1:episode.steps_per_interval]
-    shown = len(interval_starts)  # fewer than the kicks drawn when the episode diverged
-    wind_force = run.scenario.sim.mass * episode.disturbances[:shown, 2:] / task.dt
-    recording.send_columns(
-        f"{root}/world/wind", indexes=[rr.TimeColumn("sim_time", duration=interval_starts)],
-        columns=rr.Arrows2D.columns(origins=episode.interval_states[:shown, :2],
-                                    vectors=WIND_ARROW * wind_force))
-    recording.log(f"{root}/world/wind", rr.Arrows2D.from_fields(colors=WIND, radii=0.02),
-                  static=True)
-    if episode.weather.air is not None:
-        # The air the robot meets at each controller call (the kicks above are zero in air).
-        calls = np.arange(len(episode.times)) * episode.replan_every
-        recording.send_columns(
-            f"{root}/world/air", indexes=[call_time, call_step],
-            columns=rr.Arrows2D.columns(origins=robot,
-                                        vectors=AIR_ARROW * episode.weather.air[calls]))
-        recording.log(f"{root}/world/air", rr.Arrows2D.from_fields(colors=AIR, radii=0.02),
-                      static=True)
-    pushes = _pushes(run)
-    if pushes is not None:
-        # The offset-free MPC's estimated push beside the push the model lacked over each hold
-        # (from the true states), both as forces at PUSH_ARROW, so the observer's convergence
-        # shows in the view and in the series below.
-        estimated, true = pushes
-        for name, vectors, colors, label, width in (
-                ("push_estimate", estimated, PUSH_ESTIMATE, "estimated push", 2.5),
-                ("push", true, PUSH, "push over the hold", 1.0)):
-            recording.send_columns(
-                f"{root}/world/{name}", indexes=[call_time, call_step],
-                columns=rr.Arrows2D.columns(origins=robot, vectors=PUSH_ARROW * vectors))
-            recording.log(f"{root}/world/{name}", rr.Arrows2D.from_fields(colors=colors[0],
-                                                                         radii=0.025),
-                          static=True)
-            recording.send_columns(f"{root}/disturbance/{name}", indexes=[call_time, call_step],
-                                   columns=rr.Scalars.columns(scalars=vectors))
-            recording.log(f"{root}/disturbance/{name}",
-                          rr.SeriesLines(names=[f"{label} F_x [N]", f"{label} F_y [N]"],
-                                         colors=colors, widths=[width, width]), static=True)
-    strips = _horizons(run)
-    if strips is not None:
-        if len({strip.shape for strip in strips}) == 1:
-            strips = np.stack(strips)  # rerun converts one array whole, a list strip by strip
-        recording.send_columns(f"{root}/world/horizon", indexes=[call_time, call_step],
-                               columns=rr.LineStrips2D.columns(strips=strips))
-        recording.log(f"{root}/world/horizon",
-                      rr.LineStrips2D.from_fields(colors=HORIZON, radii=0.02), static=True)
-
-    # Time series. The held controls at physics rate draw the zero-order-hold staircase.
-    controls = episode.physics_controls
-    norms = np.linalg.norm(controls, axis=1)
-    held_times = rr.TimeColumn("sim_time", duration=episode.physics_times[:-1])
-    recording.send_columns(f"{root}/control/u", indexes=[held_times],
-                           columns=rr.Scalars.columns(scalars=np.column_stack(
-                               [controls, norms])))
-    recording.log(f"{root}/control/u", rr.SeriesLines(names=["u_x", "u_y", "||u||"],
-                                                      colors=[[200, 80, 60], [60, 80, 200],
-                                                              [30, 160, 30]]), static=True)
-    limit_times = rr.TimeColumn("sim_time", duration=episode.physics_times[[0, -1]])
-    recording.send_columns(f"{root}/control/a_max", indexes=[limit_times],
-                           columns=rr.Scalars.columns(scalars=[task.a_max, task.a_max]))
-    recording.log(f"{root}/control/a_max", rr.SeriesLines(names="a_max", colors=LIMIT,
-                                                          widths=1.5), static=True)
-    # Constant over each interval: two points per interval draw the staircase exactly.
-    edges = episode.physics_times[::episode.steps_per_interval][:shown + 1]
-    recording.send_columns(
-        f"{root}/wind/force",
-        indexes=[rr.TimeColumn("sim_time", duration=np.column_stack(
-            [edges[:-1], edges[1:] - 1e-9]).ravel())],
-        columns=rr.Scalars.columns(scalars=np.repeat(wind_force, 2, axis=0)))
-    recording.log(f"{root}/wind/force", rr.SeriesLines(names=["F_x [N]", "F_y [N]"]),
-                  static=True)
-    weather = episode.weather
-    p = len(episode.physics_controls)
-    if weather.gust is not None:
-        recording.send_columns(f"{root}/wind/gust", indexes=[held_times],
-                               columns=rr.Scalars.columns(
-                                   scalars=run.scenario.sim.mass * weather.gust[:p]))
-        recording.log(f"{root}/wind/gust", rr.SeriesLines(names=["gust F_x [N]",
-                                                                 "gust F_y [N]"]), static=True)
-    if weather.air is not None:
-        recording.send_columns(f"{root}/wind/air", indexes=[held_times],
-                               columns=rr.Scalars.columns(scalars=weather.air[:p]))
-        recording.log(f"{root}/wind/air", rr.SeriesLines(names=["air v_x [m/s]",
-                                                                "air v_y [m/s]"]), static=True)
-    distance = np.linalg.norm(positions - task.x_goal[:2], axis=1)
-    recording.send_columns(f"{root}/error/distance_to_goal", indexes=[sim_time],
-                           columns=rr.Scalars.columns(scalars=distance))
-    recording.log(f"{root}/error/distance_to_goal", rr.SeriesLines(names="distance to goal [m]"),
-                  static=True)
-    if run.scenario.requirements:
-        _log_requirements(recording, run, root, sim_time)
-    residual = np.linalg.norm(episode.model_residual, axis=1)
-    recording.send_columns(f"{root}/residual/model", indexes=[call_time, call_step],
-                           columns=rr.Scalars.columns(scalars=residual))
-    recording.log(f"{root}/residual/model",
-                  rr.SeriesLines(names="||plant - ZOH model|| per step"), static=True)
-    if run.twin_difference is not None:
-        recording.send_columns(f"{root}/residual/twin", indexes=[call_time, call_step],
-                               columns=rr.Scalars.columns(scalars=np.linalg.norm(
-                                   run.twin_difference[:-1], axis=1)))
-        recording.log(f"{root}/residual/twin", rr.SeriesLines(names="||MuJoCo - analytic||"),
-                      static=True)
-    recording.send_columns(f"{root}/solve/act_ms", indexes=[call_time, call_step],
-                           columns=rr.Scalars.columns(scalars=episode.act_times * 1e3))
-    recording.log(f"{root}/solve/act_ms", rr.SeriesLines(names="controller call [ms]"),
-                  static=True)
-    solved = np.isfinite(episode.solve_times)
-    if solved.any():
-        recording.send_columns(
-            f"{root}/solve/time_ms",
-            indexes=[rr.TimeColumn("sim_time", duration=episode.times[solved]),
-                     rr.TimeColumn("step", sequence=np.flatnonzero(solved))],
-            columns=rr.Scalars.columns(scalars=episode.solve_times[solved] * 1e3))
-        recording.log(f"{root}/solve/time_ms", rr.SeriesLines(names="solve time [ms]"),
-                      static=True)
-
-
-def _log_requirements(recording: rr.RecordingStream, run: Run, root: str,
-                      sim_time: rr.TimeColumn) -> None:
-    """Each requirement's robustness over time (the formula evaluated from each t: where it
-    crosses zero is when it breaks), the margin of an `always`/`eventually` body at each t, and
-    what can be drawn in the 2-D view: goal balls (`dist <= r`) and walls (`px`/`py` against a
-    number)."""
-    episode, task = run.episode, run.scenario.task
-    if episode.divergence is not None:
-        return  # no robustness for a blown-up state (the JSON says null)
-    values = requirements.signals(episode, task, mass=run.scenario.sim.mass)
-    low, high = episode.physics_states[:, :2].min(axis=0), episode.physics_states[:, :2].max(
-        axis=0)
-    span = max(float(np.max(high - low)), 1.0)
-    for compiled in requirements.compile_all(run.scenario):
-        series = {"robustness": requirements.evaluate(compiled, values)}
-        if isinstance(compiled.root, requirements.Temporal):
-            series["margin"] = requirements.evaluate(
-                requirements.Compiled(compiled.name, compiled.formula, compiled.root.arg,
-                                      compiled.timestep, 0), values)
-        for what, trace in series.items():
-            # Windows cut at the end are +-inf there: drawn as a gap, not as a spike.
-            trace = np.where(np.isfinite(trace), trace, np.nan)
-            path = f"{root}/requirements/{compiled.name}/{what}"
-            recording.send_columns(path, indexes=[sim_time],
-                                   columns=rr.Scalars.columns(scalars=trace))
-            label = (f"{compiled.name}: robustness of {compiled.formula}" if what == "robustness"
-                     else f"{compiled.name}: margin of the body at t")
-            recording.log(path, rr.SeriesLines(names=label), static=True)
-        for i, (kind, value) in enumerate(requirements.drawable(compiled.root)):
-            path = f"{root}/world/requirements/{compiled.name}/{i}"
-            if kind == "ball":
-                circle = task.x_goal[:2] + value * np.column_stack(
-                    [np.cos(np.linspace(0, 2 * np.pi, 97)), np.sin(np.linspace(0, 2 * np.pi, 97))])
-                recording.log(path, rr.LineStrips2D([circle], colors=REQUIREMENT, radii=0.015),
-                              static=True)
-            else:
-                ends = np.array([low - span, high + span])
-                line = ([[value, ends[0, 1]], [value, ends[1, 1]]] if kind == "px"
-                        else [[ends[0, 0], value], [ends[1, 0], value]])
-                recording.log(path, rr.LineStrips2D([line], colors=REQUIREMENT, radii=0.02,
-                                                    labels=f"{compiled.name}"), static=True)
-
-
-def _pushes(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
-    """((n, 2) estimated, (n, 2) true) push in N at each call, or None unless every call's
-    Prediction carries an estimate. The true push is what moved the robot over the hold
-    besides its control: sim.mass ((v_next - v) / tau - u), tau the hold (replan_every
-    physics steps): the kick, gust or drag (and any actuation the planner did not expect)."""
-    predictions = run.episode.predictions
-    if not predictions or any(p is None or p.disturbance is None for p in predictions):
-        return None
-    episode, mass = run.episode, run.scenario.sim.mass
-    n = len(episode.times)
-    tau = episode.replan_every * run.scenario.sim.timestep
-    velocities = episode.states[:, 2:]
-    true = mass * ((velocities[1:n + 1] - velocities[:n]) / tau - episode.controls[:n])
-    estimated = mass * np.array([p.disturbance for p in predictions], dtype=float)
-    return estimated, true
-
-
-def _horizons(run: Run) -> list[np.ndarray] | None:
-    """The predicted path (N + 1, 2) of every controller call, or None unless every call
-    made a prediction (a horizon missing at some steps would be a misleading picture)."""
-    predictions = run.episode.predictions
-    if any(p is None for p in predictions):
-        return None
-    return [p.states[:, :2] for p in predictions]
 
 
 def _bounds(runs: list[Run]) -> rrb.VisualBounds2D:

@@ -11,7 +11,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("controllers", "harness")
 ALLOWED = {"mujoco": {"harness/plants/mujoco.py", "harness/conformance.py"},
-           "rerun": {"harness/record.py", "harness/campaign/recording.py"},
+           "rerun": {"harness/record.py", "harness/record_entities.py",
+                     "harness/campaign/recording.py"},
            "dask": {"harness/campaign/executors.py"},
            "distributed": {"harness/campaign/executors.py"},
            "harness": set()}
@@ -29,7 +30,8 @@ FLOORS = (
     ("harness.runner", "harness.disturbance"),  # 3: the closed loop; z -> weather of a config
     ("harness.experiment", "harness.metrics", "harness.conformance"),  # 4: one episode
     # 5: views and statistics of runs
-    ("harness.record", "harness.plot", "harness.stats", "harness.sequential"),
+    ("harness.record", "harness.record_entities", "harness.plot", "harness.stats",
+     "harness.sequential"),
     ("harness.campaign",),  # 6: many episodes
     ("harness.search",),  # 7: failure search, on the campaign executors
     ("harness.validate", "harness.html_report"),  # 8: verdicts on campaigns, their page
@@ -45,10 +47,6 @@ LONG_MODULES = {
     # The scenario table and its config dataclasses; being changed on another branch now:
     # split (configs / the named scenarios) when that lands.
     "harness/scenarios.py",
-    # The run recording grew the requirements' views (444 lines) while the offset-free branch
-    # adds the observer's: split into a package (streams / run entities / blueprint) when it
-    # lands.
-    "harness/record.py",
 }
 LONG_FUNCTIONS = {
     # The closed loop: it runs once per physics step at replan_every=1, so it is one function
@@ -60,7 +58,7 @@ LONG_FUNCTIONS = {
     "controllers/mpc/active_set.py:_solve",
     # Logs every array of a run in one pass over one recording stream; being changed on
     # another branch now (split it there: per entity group).
-    "harness/record.py:log_run",
+    "harness/record_entities.py:log_run",
 }
 
 

@@ -496,7 +496,7 @@ def test_the_offset_free_estimate_is_drawn_beside_the_push_it_estimates(tmp_path
     (1e-12 m/s over 0.1 s); the estimate is the controller's Prediction.disturbance times the
     mass; both as series and as arrows at the robot, PUSH_ARROW m per N. Without the
     estimator (plain MPC) neither entity is written."""
-    from harness.record import PUSH_ARROW
+    from harness.record_entities import PUSH_ARROW
 
     base = ["sim.plant=analytic", "wind.gusts=force", "wind.mean=[1, -0.5]", "wind.std=0",
             "task.wind_covariance=0", "steps=20"]

@@ -188,6 +188,9 @@ def _add_campaign(campaign) -> None:
                           "recordings/campaigns/<scenarios, sweeps and seeds>)")
     campaign.add_argument("--resume", action="store_true",
                           help="continue the campaign in DIR: skip the episodes already there")
+    campaign.add_argument("--allow-version-mix", action="store_true",
+                          help="with --resume: continue a DIR written by other code (refused "
+                          "otherwise); column code_version says which code wrote each row")
     campaign.add_argument("--radius", type=float, default=0.5, metavar="R",
                           help="success radius around the goal in m (default 0.5)")
     campaign.add_argument("--no-record", action="store_true",
@@ -240,7 +243,7 @@ def _cmd_campaign(args) -> int:
         requires=args.requires, workers=args.workers, dask=args.dask, out=args.out,
         resume=args.resume,
         radius=args.radius, record=not args.no_record, png=args.png, json_path=args.json,
-        quiet=args.quiet)
+        quiet=args.quiet, allow_version_mix=args.allow_version_mix)
 
 
 def _cmd_falsify(args) -> int:

@@ -249,3 +249,18 @@ class BlowUp(Brake):
 
 def make_blow_up():
     return BlowUp()
+
+
+class Jittery(Brake):
+    """Adds noise from a generator seeded by the OS, not by the episode: no two runs of a seed
+    agree."""
+
+    def __init__(self):
+        self.rng = np.random.default_rng()
+
+    def act(self, t, x):
+        return super().act(t, x) + self.rng.normal(0.0, 1e-3, 2)
+
+
+def make_jittery():
+    return Jittery()

@@ -15,8 +15,12 @@ One idea a module, each importing only those above it:
   configs    Sweep, Configuration, config_hash, resolve, configurations, default_directory
   rows       what a worker computes: the setup cache, run_chunk, episode and error rows,
              flatten_metrics, the column names
-  dataset    the directory: Manifest, PartWriter, read_rows, requested_rows, prepare_directory,
-             its lock and file names
+  version    which code wrote a row: package version, source hash, git commit
+  manifest   campaign.json, read back field by field
+  lock       one campaign per directory, taken before anything in it is touched
+  workers    a pool worker's start: Ctrl-C is the campaign's, and it dies with the campaign
+  dataset    the directory: PartWriter, read_rows (part names and duplicates checked),
+             requested_rows, prepare_directory (configurations and code versions compared)
   executors  the process pool and Dask (the only module that imports dask or distributed)
   progress   Progress, on stderr
   schedule   run_campaign: chunking, size checks, a dead worker's retry, CampaignResult
@@ -35,6 +39,7 @@ from harness.campaign.configs import (
     resolve,
 )
 from harness.campaign.dataset import (
+    CODE_COLUMN,
     FLUSH_ROWS,
     FLUSH_SECONDS,
     LOCK,
@@ -62,6 +67,7 @@ from harness.campaign.rows import (
     DIVERGED_COLUMNS,
     IDENTITY,
     PATH,
+    REPLAYED,
     SUCCESS_RADIUS,
     episode_row,
     error_row,
@@ -73,6 +79,8 @@ from harness.campaign.schedule import (
     MAX_CHUNK,
     MAX_EPISODES,
     CampaignResult,
+    Interrupted,
+    check_budgets,
     check_size,
     chunk_size,
     run_campaign,
@@ -80,6 +88,7 @@ from harness.campaign.schedule import (
 from harness.seeds import MAX_SEED
 
 __all__ = [
+    "CODE_COLUMN", "REPLAYED", "Interrupted", "check_budgets",
     "ARRAYS", "CAMPAIGNS_DIR", "DIVERGED_COLUMNS", "FLUSH_ROWS", "FLUSH_SECONDS", "IDENTITY",
     "LOCK", "MANIFEST", "MAX_CHUNK", "MAX_EPISODES", "MAX_SEED", "PATH", "RECORDING",
     "RESULTS", "SUCCESS_RADIUS", "SUMMARY", "CampaignExecutor", "CampaignResult",

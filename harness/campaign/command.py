@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -18,10 +19,12 @@ from harness.campaign.configs import (
     parse_sweep,
 )
 from harness.campaign.dataset import (
+    LOCK,
     MANIFEST,
     RECORDING,
     RESULTS,
     SUMMARY,
+    exclusive,
     prepare_directory,
     remove_empty,
 )
@@ -37,7 +40,8 @@ from harness.seeds import seed_range
 # The library's parameters as this command's flags (harness.errors.ParameterError).
 FLAGS = {"seeds": "--seeds", "first_seed": "--first-seed", "sweep": "--sweep",
          "overrides": "--set", "sim": "--sim", "workers": "--workers", "dask": "--dask",
-         "directory": "--out", "resume": "--resume", "radius": "--radius"}
+         "directory": "--out", "resume": "--resume", "radius": "--radius",
+         "allow_version_mix": "--allow-version-mix"}
 
 
 @contextlib.contextmanager
@@ -55,7 +59,7 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             workers: int | None = None, dask: str | None = None,
             out: str | None = None, resume: bool = False, radius: float = SUCCESS_RADIUS,
             record: bool = True, png: bool = False, json_path: str | None = None,
-            quiet: bool = False) -> int:
+            quiet: bool = False, allow_version_mix: bool = False) -> int:
     """`python -m harness campaign`: validate everything, run, write and print the outputs.
 
     Raises:
@@ -70,38 +74,32 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
                                  controller=controller, requires=requires)
         check_size(len(configs), seed_span)
         _prepare_all(configs)
+        if out is not None and not out.strip():
+            raise ParameterError("`directory` is empty; give a directory, or leave --out out "
+                                 "for the default")
         directory = Path(out) if out else default_directory(names, parsed, [*overrides,
                                                                             *requires], sim,
                                                             controller, seed_span)
         if json_path:
+            _own_files_refused(json_path, directory, record=record)
             check_writable(json_path)
         if png:
             from harness.plot import require_matplotlib
 
             require_matplotlib()
         check_workers(workers)
-        manifest_existed = (directory / MANIFEST).is_file()
-        # Refusals (a non-empty DIR, another campaign's) come now, before Dask is reached; the
-        # run below then reopens the directory this call has just made or checked.
-        prepare_directory(directory, configs, resume=resume)
-        progress = None if quiet else Progress()
-        try:
-            with open_executor(workers=workers, dask=dask) as executor:
-                result = run_campaign(configs, seed_span, directory=directory,
-                                      executor=executor, resume=True, radius=radius,
-                                      progress=progress)
-        except KeyboardInterrupt:
-            print(f"{PROG}: interrupted; the finished episodes are in {directory}: the same "
-                  f"command with --resume runs the rest", file=sys.stderr)
-            return 130
-        except ValueError:
-            if not manifest_existed and not any((directory / RESULTS).glob("part-*")):
-                remove_empty(directory)  # e.g. an unreachable scheduler: leave nothing behind
-            raise
+        # DIR is held before anything in it is read, made or removed: a second campaign there
+        # is refused as "in use" and touches nothing of the first's.
+        with exclusive(directory):
+            result = _run_held(configs, seed_span, directory, resume=resume, workers=workers,
+                               dask=dask, radius=radius, quiet=quiet,
+                               allow_version_mix=allow_version_mix)
+            if result is None:
+                return 130
+            _write_outputs(result, directory, record=record, png=png, json_path=json_path,
+                           radius=radius)
     from harness import stats  # as in schedule: not in the workers' preloaded imports
 
-    _write_outputs(result, directory, record=record, png=png, json_path=json_path,
-                   radius=radius)
     # The numbers are written either way; an episode that raised or diverged is a failure of
     # the configuration, not a statistic, so the exit code says so.
     broken = stats.broken_count(result.summary)
@@ -110,6 +108,64 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
               f"above)", file=sys.stderr)
         return 1
     return 0
+
+
+def _run_held(configs: Sequence[Configuration], seed_span: range, directory: Path, *,
+              resume: bool, workers: int | None, dask: str | None, radius: float,
+              quiet: bool, allow_version_mix: bool) -> CampaignResult | None:
+    """The campaign, DIR held; None when interrupted (what finished is on disk, said)."""
+    manifest_existed = (directory / MANIFEST).is_file()
+    try:
+        # Refusals (a non-empty DIR, another campaign's) come now, before Dask is reached; the
+        # run below then reopens the directory this call has just made or checked.
+        prepare_directory(directory, configs, resume=resume,
+                          allow_version_mix=allow_version_mix)
+        progress = None if quiet else Progress()
+        with open_executor(workers=workers, dask=dask) as executor:
+            return run_campaign(configs, seed_span, directory=directory, executor=executor,
+                                resume=True, radius=radius, progress=progress,
+                                allow_version_mix=allow_version_mix, held=True)
+    except KeyboardInterrupt as interrupt:
+        written = getattr(interrupt, "written", None)
+        done = "" if written is None else f"{written} episode(s) this run wrote are "
+        print(f"{PROG}: interrupted; {done or 'the finished episodes are '}in {directory}: "
+              f"the same command with --resume runs the rest", file=sys.stderr)
+        return None
+    except ValueError:
+        if not manifest_existed and not any((directory / RESULTS).glob("part-*")):
+            remove_empty(directory)  # e.g. an unreachable scheduler: leave nothing behind
+        raise
+
+
+def warnings(summary: dict) -> list[str]:
+    """The summary's notes a reader must not miss: rows that a fresh controller does not
+    reproduce, and rows of more than one code version."""
+    lines = []
+    for found in summary.get("not_reproduced", ()):
+        seeds = found["seeds"]
+        shown = ", ".join(map(str, seeds[:5])) + (" ..." if len(seeds) > 5 else "")
+        lines.append(f"WARNING: {found['config']}: {len(seeds)} of {found['checked']} rows "
+                     f"re-run on a fresh controller did not reproduce (seeds {shown}): the "
+                     f"controller keeps state across reset or draws unseeded random numbers, "
+                     f"so its rows and replay commands disagree")
+    versions = summary.get("code_versions", ())
+    if len(versions) > 1:
+        lines.append(f"WARNING: the rows were written by {len(versions)} code versions "
+                     f"({', '.join(versions)}; column code_version)")
+    return lines
+
+
+def _own_files_refused(json_path: str, directory: Path, *, record: bool) -> None:
+    """--json must not name a file the campaign writes itself (the next resume would read a
+    summary as its manifest, or a reader a JSON file as a part)."""
+    target = Path(os.path.realpath(json_path))
+    home = Path(os.path.realpath(directory))
+    own = [home / MANIFEST, home / SUMMARY, home / LOCK] + ([home / RECORDING] if record else [])
+    if target in own or target == home or home / RESULTS in target.parents \
+            or target == home / RESULTS:
+        raise UsageError(f"--json {json_path} is one of the campaign's own files in {directory} "
+                         f"(its manifest, summary, lock, recording or results); give another "
+                         f"path")
 
 
 def _prepare_all(configs: Sequence[Configuration]) -> None:
@@ -133,6 +189,8 @@ def _write_outputs(result: CampaignResult, directory: Path, *, record: bool, png
     if json_path:
         write_text(json_path, summary_json)
     print(text)
+    for line in warnings(result.summary):
+        print(line)
     written = [directory / SUMMARY, directory / RESULTS]
     if record:
         from harness.campaign.recording import write_campaign_recording

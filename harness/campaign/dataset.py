@@ -1,86 +1,45 @@
-"""The dataset on disk: the manifest, Parquet part files renamed into place, the lock.
+"""The dataset on disk: Parquet part files renamed into place, the lock, the directory's checks.
 
 Rows reach disk as chunks finish, in part files written under a temporary name and renamed; a
-resume reads which (config_hash, seed) pairs are there.
+resume reads which (config_hash, seed) pairs are there. Whatever touches a directory holds its
+lock first (exclusive), and every file read back is checked: a part this harness did not
+write, a (config_hash, seed) row in two parts, a manifest that is not one, another code
+version, are each refused in one line naming the file.
 """
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import dataclasses
 import json
 import os
+import re
 import time
-from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from harness.campaign import version
 from harness.campaign.configs import Configuration
+from harness.campaign.lock import LOCK, exclusive
+from harness.campaign.manifest import CODE_COLUMN, FORMAT, MANIFEST, Manifest
 from harness.campaign.rows import ARRAYS, IDENTITY, PATH
 from harness.errors import ParameterError
 from harness.files import atomic_path, check_writable, write_text
 
+__all__ = ["CODE_COLUMN", "FORMAT", "LOCK", "MANIFEST", "Manifest", "exclusive"]  # re-exported
+
 RESULTS = "results.parquet"
-MANIFEST = "campaign.json"
 SUMMARY = "summary.json"
 RECORDING = "campaign.rrd"
-FORMAT = 1
 # How often rows reach disk: a part file per this many rows or seconds, whichever comes first.
 FLUSH_ROWS = 200
 FLUSH_SECONDS = 5.0
-LOCK = ".campaign.lock"
-
-
-@dataclass(frozen=True)
-class Manifest:
-    """campaign.json: which configurations a directory holds, and its metric columns.
-
-    Attributes:
-      configs: [{config, config_hash, scenario, overrides, sweep}] in campaign order.
-      sweep_keys: the sweep columns.
-      metrics: metric column names in order, fixed by the first successful row (every part file
-        carries all of them, so readers see one schema), or None before it.
-    """
-
-    configs: tuple[dict, ...]
-    sweep_keys: tuple[str, ...]
-    metrics: tuple[str, ...] | None = None
-
-    @classmethod
-    def of(cls, configs: Sequence[Configuration]) -> Manifest:
-        return cls(configs=tuple({"config": c.label, "config_hash": c.config_hash,
-                                  "scenario": c.scenario.name, "overrides": list(c.overrides),
-                                  "sweep": dict(c.sweep)} for c in configs),
-                   sweep_keys=tuple(k for k, _ in configs[0].sweep) if configs else ())
-
-    def to_json(self) -> str:
-        return json.dumps({"format": FORMAT, "configs": list(self.configs),
-                           "sweep_keys": list(self.sweep_keys),
-                           "metrics": None if self.metrics is None else list(self.metrics)},
-                          indent=1) + "\n"
-
-    @classmethod
-    def read(cls, directory: Path) -> Manifest:
-        data = json.loads((directory / MANIFEST).read_text())
-        metrics = data.get("metrics")
-        return cls(configs=tuple(data["configs"]), sweep_keys=tuple(data["sweep_keys"]),
-                   metrics=None if metrics is None else tuple(metrics))
-
-    def schema(self, sweep_types: dict[str, pa.DataType]) -> pa.Schema:
-        fields = [pa.field("config", pa.string()), pa.field("config_hash", pa.string()),
-                  pa.field("scenario", pa.string()), pa.field("controller", pa.string()),
-                  pa.field("sim", pa.string()), pa.field("seed", pa.int64())]
-        # A sweep over `controller` is already the identity column of that name.
-        fields += [pa.field(k, sweep_types[k]) for k in self.sweep_keys if k not in IDENTITY]
-        fields += [pa.field("error", pa.string()), pa.field("wall_s", pa.float64())]
-        # Every metric is float64: an error row's nulls and a count's integers then never give
-        # two part files two types for one column (readers take the first file's schema).
-        fields += [pa.field(m, pa.float64()) for m in self.metrics or ()]
-        fields += [pa.field(a, pa.list_(pa.float64())) for a in ARRAYS]
-        return pa.schema(fields)
+PART = re.compile(r"part-(\d{5,})\.parquet")
+CODE_METADATA = b"harness_code"  # each part file's schema metadata: the code that wrote it
 
 
 def sweep_types(configs: Sequence[Configuration]) -> dict[str, pa.DataType]:
@@ -92,23 +51,79 @@ def sweep_types(configs: Sequence[Configuration]) -> dict[str, pa.DataType]:
 
 
 def _parts(directory: Path) -> list[Path]:
-    return sorted((directory / RESULTS).glob("part-*.parquet"))
+    """The part files, in order. Raises ParameterError on a file no writer of ours made (a
+    copy, a rename): its rows would be read as if they were the campaign's."""
+    results = directory / RESULTS
+    if not results.is_dir():
+        return []
+    parts = []
+    for path in sorted(results.iterdir()):
+        if path.name.startswith("."):
+            continue  # a writer's temporary file (.part-*.partial): not in the dataset yet
+        if not (PART.fullmatch(path.name) and path.is_file()):
+            raise ParameterError(f"`directory` {path}: not a part file this harness wrote "
+                                 f"(part-NNNNN.parquet); move it out of {results}")
+        parts.append(path)
+    return parts
+
+
+def _read_part(path: Path, columns: Sequence[str] | None) -> pa.Table:
+    try:
+        names = pq.read_schema(path).names
+        wanted = None if columns is None else [c for c in columns if c in names]
+        return pq.read_table(path, columns=wanted)
+    except (OSError, pa.ArrowException) as error:
+        reason = " ".join(str(error).split())
+        raise ParameterError(f"`directory` {path}: not a readable Parquet part ({reason}); "
+                             f"move it out, and --resume runs its episodes again") from None
 
 
 def read_rows(directory: str | os.PathLike, *, columns: Sequence[str] | None = None,
               arrays: bool = False) -> pa.Table | None:
     """The campaign's rows as one table (None when there are none yet).
 
+    Parts written by different versions may differ in columns (a metric added to the run
+    JSON): the table has every column, null where a part lacks it.
+
     Args:
       columns: the columns to read (default all but the path, unless `arrays`).
+
+    Raises:
+      ParameterError: a file that is not a part, a part that cannot be read, or a
+        (config_hash, seed) row in more than one part; naming the files.
     """
-    dataset = Path(directory) / RESULTS
-    if not _parts(Path(directory)):
+    parts = _parts(Path(directory))
+    if not parts:
         return None
+    keyed = None if columns is None else list(dict.fromkeys([*columns, "config_hash", "seed"]))
+    tables = [_read_part(p, keyed) for p in parts]
     if columns is None and not arrays:
-        names = pq.read_schema(_parts(Path(directory))[0]).names
-        columns = [n for n in names if n not in PATH]
-    return pq.read_table(dataset, columns=None if columns is None else list(columns))
+        tables = [t.drop_columns([c for c in PATH if c in t.column_names]) for t in tables]
+    _refuse_duplicates(parts, tables)
+    table = pa.concat_tables(tables, promote_options="permissive")
+    return table if columns is None else table.select(list(columns))
+
+
+def _refuse_duplicates(parts: list[Path], tables: list[pa.Table]) -> None:
+    seen: dict[tuple[str, int], int] = {}
+    for index, table in enumerate(tables):
+        keys = list(zip(table.column("config_hash").to_pylist(),
+                        table.column("seed").to_pylist(), strict=True))
+        unique = set(keys)
+        twice = None
+        if len(unique) != len(keys):
+            twice = next(k for k, n in collections.Counter(keys).items() if n > 1), index
+        for key in unique:
+            first = seen.setdefault(key, index)
+            if first != index and twice is None:
+                twice = key, first
+        if twice is not None:
+            key, first = twice
+            where = " and ".join(sorted({parts[first].name, parts[index].name}))
+            raise ParameterError(
+                f"`directory` {parts[index].parent}: the row (config_hash {key[0]}, seed "
+                f"{key[1]}) is in {where} twice: a part copied or written twice would count "
+                f"its episodes twice; remove the copy")
 
 
 class PartWriter:
@@ -116,7 +131,8 @@ class PartWriter:
 
     A part is written when FLUSH_ROWS rows wait or the oldest has waited FLUSH_SECONDS, and at
     the end; a kill loses at most the unwritten tail. Rows wait until the first successful
-    episode has fixed the metric columns (see Manifest.metrics).
+    episode has fixed the metric columns (see Manifest.metrics); a row with a metric the
+    manifest lacks (newer code on a resume) adds its column.
     """
 
     def __init__(self, directory: Path, manifest: Manifest,
@@ -128,21 +144,25 @@ class PartWriter:
         self.flush_rows, self.flush_seconds = flush_rows, flush_seconds
         self.rows: list[dict] = []
         self.since: float | None = None
-        existing = [int(p.stem.split("-")[1]) for p in _parts(directory)]
+        existing = [int(PART.fullmatch(p.name).group(1)) for p in _parts(directory)]
         self.next_part = max(existing, default=-1) + 1
         self.written = 0
+        self.version = version.version_text(manifest.code or version.current())
 
     def add(self, rows: Iterable[dict]) -> None:
         rows = list(rows)
         if rows and self.since is None:
             self.since = time.monotonic()
         self.rows += rows
-        if self.manifest.metrics is None:
-            first = next((r for r in self.rows if r["error"] is None), None)
-            if first is not None:
-                known = set(IDENTITY) | set(self.manifest.sweep_keys) | {"error", "wall_s"}
-                metrics = tuple(k for k in first if k not in known and k not in ARRAYS)
-                self.manifest = dataclasses.replace(self.manifest, metrics=metrics)
+        known = set(IDENTITY) | set(self.manifest.sweep_keys) | {"error", "wall_s",
+                                                                  CODE_COLUMN}
+        for row in rows:
+            if row["error"] is not None:
+                continue
+            have = self.manifest.metrics or ()
+            new = tuple(k for k in row if k not in known and k not in ARRAYS and k not in have)
+            if new:
+                self.manifest = dataclasses.replace(self.manifest, metrics=(*have, *new))
                 write_text(self.directory / MANIFEST, self.manifest.to_json())
 
     def seconds_left(self) -> float | None:
@@ -158,9 +178,14 @@ class PartWriter:
     def flush(self, *, final: bool = False) -> None:
         if not self.rows or (self.manifest.metrics is None and not final):
             return
-        schema = self.manifest.schema(self.sweep_types)
+        schema = self.manifest.schema(self.sweep_types).with_metadata(
+            {CODE_METADATA: json.dumps(self.manifest.code).encode()})
+        for row in self.rows:  # rows the parent made (a dead worker's) carry no version
+            row.setdefault(CODE_COLUMN, self.version)
         columns = {name: [row.get(name) for row in self.rows] for name in schema.names}
         table = pa.Table.from_pydict(columns, schema=schema)
+        # Recreated if someone removed it while we ran: these rows are then not lost.
+        (self.directory / RESULTS).mkdir(parents=True, exist_ok=True)
         path = self.directory / RESULTS / f"part-{self.next_part:05d}.parquet"
         with atomic_path(path) as tmp:
             pq.write_table(table, tmp)
@@ -169,15 +194,20 @@ class PartWriter:
         self.rows, self.since = [], None
 
 
-def prepare_directory(directory: Path, configs: Sequence[Configuration], *,
-                      resume: bool) -> tuple[Manifest, set[tuple[str, int]]]:
+def prepare_directory(directory: Path, configs: Sequence[Configuration], *, resume: bool,
+                      allow_version_mix: bool = False) -> tuple[Manifest, set[tuple[str, int]]]:
     """Create or reopen a campaign directory; the (config_hash, seed) pairs already done.
+
+    Call it holding the directory (exclusive): it removes a killed writer's temporary parts.
 
     Raises:
       ParameterError: DIR is not empty and `resume` is false; DIR holds another campaign's
-        configurations or is not a campaign directory; DIR cannot be written.
+        configurations, rows written by other code (unless `allow_version_mix`), a malformed
+        manifest or part, lost its results.parquet/, or is not a campaign directory; DIR
+        cannot be written.
     """
-    wanted = Manifest.of(configs)
+    code = version.current_with_git()
+    wanted = Manifest.of(configs, code=code)
     if directory.exists() and not directory.is_dir():
         raise ParameterError(f"`directory` {directory} is a file; give a directory")
     if directory.is_dir() and any(p.name != LOCK for p in directory.iterdir()):
@@ -190,14 +220,12 @@ def prepare_directory(directory: Path, configs: Sequence[Configuration], *,
             raise ParameterError(f"`directory` {directory} is not a campaign directory (no "
                                  f"{MANIFEST})")
         found = Manifest.read(directory)
-        have = {c["config_hash"]: c["config"] for c in found.configs}
-        want = {c["config_hash"]: c["config"] for c in wanted.configs}
-        if have != want:
-            extra = sorted(set(have) - set(want)) or sorted(set(want) - set(have))
-            name = have.get(extra[0]) or want.get(extra[0]) if extra else "?"
-            raise ParameterError(f"`directory` {directory} holds another campaign's configurations "
-                                 f"({len(have)} there, {len(want)} asked; {name!r} differs); "
-                                 f"resume only the same scenarios, sweeps, `overrides` and `sim`")
+        _same_configurations(directory, found, wanted)
+        if not (directory / RESULTS).is_dir():
+            raise ParameterError(f"`directory` {directory} has its {MANIFEST} but no {RESULTS}/"
+                                 f": the rows were deleted or moved; put them back, or remove "
+                                 f"{directory} to start the campaign again")
+        mixed = _same_code(directory, found.code, code, allow_version_mix)
         for leftover in (directory / RESULTS).glob(".*.partial"):
             leftover.unlink()  # a part a kill interrupted: its rows are not in the dataset
         done = set()
@@ -206,7 +234,12 @@ def prepare_directory(directory: Path, configs: Sequence[Configuration], *,
             done = set(zip(table.column("config_hash").to_pylist(),
                            table.column("seed").to_pylist(), strict=True))
         check_writable(directory / SUMMARY)
-        return dataclasses.replace(wanted, metrics=found.metrics), done
+        manifest = dataclasses.replace(wanted, metrics=found.metrics,
+                                       code={**code, "mixed": True} if mixed else found.code
+                                       or code)
+        if mixed or found.code is None:
+            write_text(directory / MANIFEST, manifest.to_json())
+        return manifest, done
     try:
         (directory / RESULTS).mkdir(parents=True, exist_ok=True)
     except OSError as error:
@@ -216,30 +249,54 @@ def prepare_directory(directory: Path, configs: Sequence[Configuration], *,
     return wanted, set()
 
 
-@contextlib.contextmanager
-def exclusive(directory: Path) -> Iterator[None]:
-    """Hold `directory` for this campaign: a second campaign (or a resume) there at the same time
-    would write the same seeds twice. An advisory lock (flock) that the kernel drops when the
-    process dies, so a killed campaign never leaves DIR locked.
+def _same_configurations(directory: Path, found: Manifest, wanted: Manifest) -> None:
+    """Raises ParameterError naming what differs: a configuration added or removed, one whose
+    overrides changed under the same label, or one spelled differently."""
+    have = {c["config_hash"]: c for c in found.configs}
+    want = {c["config_hash"]: c for c in wanted.configs}
+    if set(have) == set(want):
+        for key, entry in want.items():
+            if have[key]["config"] != entry["config"]:
+                raise ParameterError(
+                    f"`directory` {directory} holds {have[key]['config']!r}, asked "
+                    f"{entry['config']!r}: the same configuration spelled differently; "
+                    f"resume it spelled as it was")
+        return
+    by_label = {c["config"]: c for c in found.configs}
+    for entry in wanted.configs:
+        if entry["config_hash"] in have:
+            continue
+        old = by_label.get(entry["config"])
+        if old is None:
+            what = f"{entry['config']!r} is not there"
+        elif old.get("overrides") != entry["overrides"]:
+            what = (f"{entry['config']!r} has overrides {old.get('overrides')} there, "
+                    f"{entry['overrides']} asked")
+        else:
+            what = (f"{entry['config']!r} resolves to another config now (a changed `sim`, "
+                    f"controller, requirement or scenario default)")
+        break
+    else:
+        missing = [c["config"] for c in found.configs if c["config_hash"] not in want]
+        what = f"{missing[0]!r} is there and not asked"
+    raise ParameterError(f"`directory` {directory} holds another campaign's configurations "
+                         f"({len(have)} there, {len(want)} asked; {what}); resume only the "
+                         f"same scenarios, sweeps, `overrides` and `sim`")
 
-    Raises:
-      ValueError: another process holds DIR.
-    """
-    import fcntl
 
-    try:
-        directory.mkdir(parents=True, exist_ok=True)
-        handle = open(directory / LOCK, "a+")  # noqa: SIM115 (held for the block)
-    except OSError as error:
-        raise ParameterError(f"cannot create `directory` {directory}: {error.strerror}") from None
-    with handle:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise ParameterError(f"`directory` {directory} is in use by another campaign running "
-                                 f"now; wait for it, or choose another `directory`") from None
-        yield
-
+def _same_code(directory: Path, there: dict | None, here: dict, allow: bool) -> bool:
+    """Whether this resume mixes code versions; raises ParameterError when not allowed."""
+    if there is not None and version.version_text(there) == version.version_text(here):
+        return False
+    if there is None and read_rows(directory, columns=["seed"]) is None:
+        return False  # nothing written yet: no rows to mix with
+    if not allow:
+        raise ParameterError(f"`directory` {directory} was written by code "
+                             f"{version.describe(there)}, this is {version.describe(here)}: "
+                             f"its rows and these would mix two versions; resume with that "
+                             f"code, or add `allow_version_mix` (column {CODE_COLUMN} then says "
+                             f"which code wrote each row)")
+    return True
 
 
 def requested_rows(directory: Path, configs: Sequence[Configuration], seeds: range,
@@ -252,14 +309,17 @@ def requested_rows(directory: Path, configs: Sequence[Configuration], seeds: ran
         raise ValueError(f"{directory}: no rows were written")
     mask = pc.and_(pc.is_in(table.column("config_hash"),
                             value_set=pa.array([c.config_hash for c in configs])),
+                   # seeds[-1], not seeds.stop: the last seed may be the int64 column's largest
                    pc.and_(pc.greater_equal(table.column("seed"), seeds.start),
-                           pc.less(table.column("seed"), seeds.stop)))
+                           pc.less_equal(table.column("seed"), seeds[-1])))
     return table.filter(mask)
 
 
 def remove_empty(directory: Path) -> None:
+    """Remove what a refused or failed first run made (call it holding the lock: the lock file
+    goes last, and a process that locked it meanwhile finds it unlinked and starts over)."""
     with contextlib.suppress(OSError):
         (directory / MANIFEST).unlink(missing_ok=True)
-        (directory / LOCK).unlink(missing_ok=True)
         (directory / RESULTS).rmdir()
+        (directory / LOCK).unlink(missing_ok=True)
         directory.rmdir()

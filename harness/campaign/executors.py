@@ -11,6 +11,7 @@ import multiprocessing
 import os
 from collections.abc import Callable, Iterator
 
+from harness.campaign.workers import worker_started
 from harness.errors import ParameterError, one_line
 
 DASK_CONNECT_TIMEOUT = "10s"
@@ -49,6 +50,7 @@ class CampaignExecutor:
                  restart: Callable[[], cf.Executor] | None = None):
         self.executor, self.workers, self.description = executor, workers, description
         self._restart = restart
+        self.abandoned = False
 
     def submit(self, fn, *args) -> cf.Future:
         return self.executor.submit(fn, *args)
@@ -59,6 +61,18 @@ class CampaignExecutor:
         if self._restart is not None:
             self.executor.shutdown(wait=False, cancel_futures=True)
             self.executor = self._restart()
+
+
+    def abandon(self) -> None:
+        """Stop now (an interrupted campaign): cancel what waits and kill the pool's worker
+        processes in the middle of their chunks; nothing is waited for."""
+        self.abandoned = True
+        # The pool's own processes (a private attribute, read before shutdown clears it).
+        processes = list((getattr(self.executor, "_processes", None) or {}).values())
+        for process in processes:
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                process.kill()
+        self.executor.shutdown(wait=False, cancel_futures=True)
 
 
 def check_workers(workers: int | None) -> None:
@@ -82,14 +96,16 @@ def open_executor(*, workers: int | None = None,
         context = preloaded_context()
 
         def pool() -> cf.Executor:
-            return cf.ProcessPoolExecutor(max_workers=count, mp_context=context)
+            return cf.ProcessPoolExecutor(max_workers=count, mp_context=context,
+                                          initializer=worker_started,
+                                          initargs=(os.getpid(),))
 
         executor = CampaignExecutor(pool(), count, f"{count} worker process"
                                     f"{'es' if count > 1 else ''}", restart=pool)
         try:
             yield executor
         finally:
-            executor.executor.shutdown(wait=True, cancel_futures=True)
+            executor.executor.shutdown(wait=not executor.abandoned, cancel_futures=True)
         return
     try:
         import distributed

@@ -7,6 +7,7 @@ A row is a pure function of (configuration, seed): identity columns, sweep colum
 from __future__ import annotations
 
 import collections
+import dataclasses
 import time
 from collections.abc import Sequence
 from typing import Any
@@ -14,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from harness.campaign.configs import Configuration
+from harness.campaign.version import current, version_text
 from harness.errors import one_line
 from harness.experiment import Setup, prepare, run_seed
 from harness.metrics import report
@@ -27,13 +29,18 @@ ARRAYS = ("path_x", "path_y", "step_solve_ms")
 PATH = ("path_x", "path_y")
 
 
+REPLAYED = "replayed"  # 1: the row reproduced on a fresh controller, 0: it did not, null: unasked
+
+
 def is_timing(column: str) -> bool:
-    """Wall-clock columns: they differ between runs of the same episode, nothing else does."""
+    """Columns that differ between runs of the same episode: the wall clock, and which rows the
+    schedule happened to sample for the replay check (REPLAYED); nothing else does."""
     words = column.split("_")
-    return column == "wall_s" or "ms" in words
+    return column in ("wall_s", REPLAYED) or "ms" in words
 
 
 _SETUPS: collections.OrderedDict[str, Setup] = collections.OrderedDict()
+_EPISODES: collections.Counter[str] = collections.Counter()  # run on each cached Setup
 _SETUP_CACHE_SIZE = 8  # a sweep's worth of plants and compiled MPC problems per process
 _BLAS_LIMITED = False
 
@@ -83,7 +90,36 @@ def run_chunk(configuration: Configuration, seeds: Sequence[int]) -> list[dict]:
         setup = setup_for(configuration)
     except Exception as error:  # e.g. a user's module missing on a remote worker
         return [error_row(configuration, seed, one_line(error)) for seed in seeds]
-    return [episode_row(configuration, setup, seed) for seed in seeds]
+    rows = [episode_row(configuration, setup, seed) for seed in seeds]
+    if _EPISODES[configuration.config_hash]:
+        replay_check(configuration, setup, rows[-1])
+    _EPISODES[configuration.config_hash] += len(rows)
+    stamp = version_text(current())
+    for row in rows:
+        row["code_version"] = stamp
+    return rows
+
+
+def replay_check(configuration: Configuration, setup: Setup, row: dict) -> None:
+    """Run `row`'s seed again on a fresh controller and say in row[REPLAYED] whether it gave
+    the same row: a controller that keeps state across reset, or draws unseeded random
+    numbers, gives rows its replay command does not reproduce. One seed a chunk (its last,
+    after the most episodes on the reused controller), on a Setup that had run before."""
+    if row["error"] is not None:
+        return
+    fresh = dataclasses.replace(setup, controller=setup.make_controller())
+    again = episode_row(configuration, fresh, row["seed"])
+    same = again["error"] is None and all(
+        _same(row[k], again.get(k)) for k in row if not is_timing(k) and k != "step_solve_ms")
+    row[REPLAYED] = 1.0 if same else 0.0
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, float) and isinstance(b, float) and a != a and b != b:
+        return True  # NaN
+    return a == b
 
 
 def episode_row(configuration: Configuration, setup: Setup, seed: int) -> dict:

@@ -28,8 +28,9 @@ from harness.campaign.dataset import (
     sweep_types,
 )
 from harness.campaign.executors import CampaignExecutor, open_executor
+from harness.campaign.manifest import CODE_COLUMN
 from harness.campaign.progress import Progress
-from harness.campaign.rows import SUCCESS_RADIUS, error_row, run_chunk
+from harness.campaign.rows import REPLAYED, SUCCESS_RADIUS, error_row, run_chunk
 from harness.errors import ParameterError, one_line
 from harness.seeds import seed_range
 
@@ -89,12 +90,39 @@ def check_size(n_configs: int, seeds: range) -> None:
                              f"plenty)")
 
 
+def check_budgets(configs: Sequence[Configuration]) -> None:
+    """Each configuration's episode must fit in memory, as `run` requires (harness.budget),
+    before any plan is built or episode runs: a worker's MemoryError row, or the parent's
+    out-of-memory kill, is not an answer.
+
+    Raises:
+      BudgetError: naming the configuration, the key and the limit.
+    """
+    from harness import budget
+    from harness.errors import BudgetError
+
+    for config in configs:
+        try:
+            budget.check(config.scenario, record=False)
+        except BudgetError as error:
+            raise BudgetError(f"{config.label}: {error}") from None
+
+
+class Interrupted(KeyboardInterrupt):
+    """A Ctrl-C: the rows that had finished are on disk (`written` of them, this run)."""
+
+    def __init__(self, written: int):
+        super().__init__(written)
+        self.written = written
+
+
 def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
                  directory: str | os.PathLike | None = None,
                  executor: CampaignExecutor | None = None, workers: int | None = None,
                  resume: bool = False, radius: float = SUCCESS_RADIUS,
                  progress: Progress | None = None, flush_rows: int = FLUSH_ROWS,
-                 flush_seconds: float = FLUSH_SECONDS) -> CampaignResult:
+                 flush_seconds: float = FLUSH_SECONDS,
+                 allow_version_mix: bool = False, held: bool = False) -> CampaignResult:
     """Run every configuration on every seed; return the rows and their summary.
 
     Args:
@@ -105,6 +133,12 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
       resume: skip the (config_hash, seed) pairs already in `directory`.
       radius: success radius of the summary, m.
       progress: a Progress, or None for none.
+      allow_version_mix: resume a directory written by other code (the rows' code_version
+        column says which wrote each).
+      held: the caller holds `directory` already (harness.campaign.exclusive).
+
+    Raises:
+      Interrupted: on Ctrl-C, after the finished rows are written.
     """
     # Here, not at the top: workers fork from a server that preloads this package, and need
     # no scipy (harness.stats) to run episodes.
@@ -113,6 +147,7 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
     seeds = _as_range(seeds)
     configs = tuple(configs)
     check_size(len(configs), seeds)
+    check_budgets(configs)
     if directory is None:
         with tempfile.TemporaryDirectory(prefix="campaign-") as scratch:
             return run_campaign(configs, seeds, directory=scratch, executor=executor,
@@ -120,8 +155,10 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
                                 flush_rows=flush_rows, flush_seconds=flush_seconds)
     directory = Path(directory)
     with contextlib.ExitStack() as stack:
-        stack.enter_context(exclusive(directory))
-        manifest, done = prepare_directory(directory, configs, resume=resume)
+        if not held:
+            stack.enter_context(exclusive(directory))
+        manifest, done = prepare_directory(directory, configs, resume=resume,
+                                           allow_version_mix=allow_version_mix)
         started = time.perf_counter()
         if executor is None:
             executor = stack.enter_context(open_executor(workers=workers))
@@ -132,10 +169,34 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
     rows = requested_rows(directory, configs, seeds)
     summary = stats.summarize(rows, configs, seeds=seeds, radius=radius,
                               episodes_run=writer.written, elapsed_s=elapsed)
+    summary |= reproducibility(rows, configs)
     return CampaignResult(directory=directory, configurations=configs, seeds=seeds, rows=rows,
                           summary=summary, episodes_run=writer.written, elapsed_s=elapsed,
                           worker_deaths=deaths)
 
+
+
+def reproducibility(rows: pa.Table, configs: Sequence[Configuration]) -> dict:
+    """The summary's word on replays and code: per configuration, the seeds whose row did not
+    reproduce on a fresh controller (its replay command would show another episode), and the
+    code versions that wrote the rows (more than one only with allow_version_mix)."""
+    import pyarrow.compute as pc
+
+    out = {"not_reproduced": [], "code_versions": []}
+    if CODE_COLUMN in rows.column_names:
+        out["code_versions"] = sorted(v for v in pc.unique(rows.column(CODE_COLUMN))
+                                      .to_pylist() if v is not None)
+    if REPLAYED not in rows.column_names:
+        return out
+    for config in configs:
+        mine = rows.filter(pc.and_(pc.equal(rows.column("config_hash"), config.config_hash),
+                                   pc.equal(rows.column(REPLAYED), 0.0)))
+        checked = rows.filter(pc.and_(pc.equal(rows.column("config_hash"), config.config_hash),
+                                      pc.is_valid(rows.column(REPLAYED))))
+        if mine.num_rows:
+            out["not_reproduced"].append({"config": config.label, "checked": checked.num_rows,
+                                          "seeds": sorted(mine.column("seed").to_pylist())})
+    return out
 
 
 def _as_range(seeds: Iterable[int]) -> range:
@@ -169,54 +230,70 @@ def _execute(configs: Sequence[Configuration], seeds: range, done: set[tuple[str
     in_flight: dict[cf.Future, tuple[Configuration, tuple[int, ...], bool]] = {}
     deaths = 0
     try:
-        while pending or in_flight:
-            while pending and len(in_flight) < limit:
-                # A re-run after a death runs alone: a broken pool fails every chunk in flight,
-                # and only a chunk that was alone when its worker died is the one to blame.
-                alone = pending[0][2] or any(c[2] for c in in_flight.values())
-                if alone and in_flight:
-                    break
-                chunk = pending.popleft()
-                try:
-                    in_flight[executor.submit(run_chunk, chunk[0], chunk[1])] = chunk
-                except BrokenProcessPool:
-                    pending.appendleft(chunk)
-                    executor.restart()
-            finished, _ = cf.wait(list(in_flight), timeout=writer.seconds_left(),
-                                  return_when=cf.FIRST_COMPLETED)
-            broken = False
-            for future in finished:
-                config, chunk_seeds, retried = in_flight.pop(future)
-                try:
-                    rows = future.result()
-                except Exception as error:  # the worker died (or could not unpickle)
-                    deaths += 1
-                    broken |= isinstance(error, BrokenProcessPool)
-                    rows = _after_death(config, chunk_seeds, retried, error, pending, progress)
-                writer.add(rows)
-                if progress is not None and rows:
-                    progress.update(len(rows))
-            if broken:
-                # Every chunk in flight on a broken pool has failed with it; the loop above
-                # collects them as they come, then a fresh pool takes the re-runs.
-                for future in cf.as_completed(list(in_flight)):
-                    config, chunk_seeds, retried = in_flight.pop(future)
-                    try:
-                        rows = future.result()
-                    except Exception as error:
-                        deaths += 1
-                        rows = _after_death(config, chunk_seeds, retried, error, pending,
-                                            progress)
-                    writer.add(rows)
-                    if progress is not None and rows:
-                        progress.update(len(rows))
-                executor.restart()
-            if writer.due():
-                writer.flush()
+        deaths = _loop(pending, in_flight, limit, executor, writer, progress)
+    except KeyboardInterrupt:
+        # Ctrl-C: keep the chunks that have finished, stop the rest at once (the workers are
+        # killed mid-chunk: waiting for them is what a user who pressed Ctrl-C did not ask).
+        for future in [f for f in in_flight if f.done() and not f.cancelled()]:
+            with contextlib.suppress(Exception):
+                writer.add(future.result())
+        executor.abandon()
+        writer.flush(final=True)
+        raise Interrupted(writer.written) from None
     finally:
         writer.flush(final=True)
         if progress is not None:
             progress.close()
+    return deaths
+
+
+def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: CampaignExecutor,
+          writer: PartWriter, progress: Progress | None) -> int:
+    deaths = 0
+    while pending or in_flight:
+        while pending and len(in_flight) < limit:
+            # A re-run after a death runs alone: a broken pool fails every chunk in flight,
+            # and only a chunk that was alone when its worker died is the one to blame.
+            alone = pending[0][2] or any(c[2] for c in in_flight.values())
+            if alone and in_flight:
+                break
+            chunk = pending.popleft()
+            try:
+                in_flight[executor.submit(run_chunk, chunk[0], chunk[1])] = chunk
+            except BrokenProcessPool:
+                pending.appendleft(chunk)
+                executor.restart()
+        finished, _ = cf.wait(list(in_flight), timeout=writer.seconds_left(),
+                              return_when=cf.FIRST_COMPLETED)
+        broken = False
+        for future in finished:
+            config, chunk_seeds, retried = in_flight.pop(future)
+            try:
+                rows = future.result()
+            except Exception as error:  # the worker died (or could not unpickle)
+                deaths += 1
+                broken |= isinstance(error, BrokenProcessPool)
+                rows = _after_death(config, chunk_seeds, retried, error, pending, progress)
+            writer.add(rows)
+            if progress is not None and rows:
+                progress.update(len(rows))
+        if broken:
+            # Every chunk in flight on a broken pool has failed with it; the loop above
+            # collects them as they come, then a fresh pool takes the re-runs.
+            for future in cf.as_completed(list(in_flight)):
+                config, chunk_seeds, retried = in_flight.pop(future)
+                try:
+                    rows = future.result()
+                except Exception as error:
+                    deaths += 1
+                    rows = _after_death(config, chunk_seeds, retried, error, pending,
+                                        progress)
+                writer.add(rows)
+                if progress is not None and rows:
+                    progress.update(len(rows))
+            executor.restart()
+        if writer.due():
+            writer.flush()
     return deaths
 
 

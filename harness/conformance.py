@@ -206,6 +206,134 @@ def survey(plant: MujocoPlant) -> list[str]:
         names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"#{g}"
                  for g in colliding]
         findings.append(f"contacts are on and geoms {', '.join(names)} can collide")
+    if contacts_on and model.npair:
+        findings.append(f"the model has {model.npair} explicit contact pair(s) (<contact>"
+                        f"<pair>), which collide whatever contype and conaffinity say")
+    dofs = [int(model.jnt_dofadr[j]) for j in joints]
+    return findings + _joint_fields(model, joints) + _elements(model, robot, dofs)
+
+
+# Every jnt_* and dof_* field of mjModel is compared with a pure slide joint's (REFERENCE):
+# a field not listed here and not checked by name above is named whenever it differs, so a
+# MuJoCo release that adds a property of joints is surveyed without a change here. These are
+# the fields that do not act on the motion of an unlimited, frictionless slide joint.
+NOT_DYNAMICS = {
+    "jnt_qposadr", "jnt_dofadr", "jnt_bodyid", "jnt_group", "jnt_user", "jnt_pos",
+    "jnt_actuatorid", "jnt_plasticadr", "jnt_solref", "jnt_solimp", "jnt_margin",  # limits only
+    "dof_bodyid", "dof_jntid", "dof_parentid", "dof_treeid", "dof_Madr", "dof_simplenum",
+    "dof_invweight0", "dof_M0", "dof_length", "dof_solref", "dof_solimp",  # frictionloss only
+    # checked by name in survey():
+    "jnt_axis", "jnt_limited", "jnt_range", "jnt_stiffness", "dof_damping", "dof_armature",
+    "dof_frictionloss",
+}
+# The tendon properties that make a tendon push on the joints it spans (mjModel's tendon_*
+# fields but its geometry, ids, look and solver parameters).
+TENDON_FORCES = ("limited", "stiffness", "stiffnesspoly", "damping", "dampingpoly",
+                 "frictionloss", "armature", "actfrclimited", "springyield")
+REFERENCE = """<mujoco><worldbody><body><joint name="x" type="slide" axis="1 0 0"/><joint
+name="y" type="slide" axis="0 1 0"/><geom size="0.1" mass="1"/></body></worldbody></mujoco>"""
+
+
+def joint_fields(model: mujoco.MjModel) -> list[str]:
+    """The mjModel fields of joints and dofs that survey() compares one by one."""
+    return sorted(a for a in dir(model) if a.startswith(("jnt_", "dof_"))
+                  and a not in NOT_DYNAMICS)
+
+
+def _joint_fields(model: mujoco.MjModel, joints: list[int]) -> list[str]:
+    reference = mujoco.MjModel.from_xml_string(REFERENCE)
+    findings = []
+    for field in joint_fields(model):
+        for name, joint, index in zip(("x", "y"), joints, range(2), strict=True):
+            at = joint if field.startswith("jnt_") else int(model.jnt_dofadr[joint])
+            value = np.asarray(getattr(model, field))[at]
+            pure = np.asarray(getattr(reference, field))[index]
+            if value.shape == pure.shape and np.array_equal(value, pure):
+                continue
+            if field == "jnt_actfrclimited" or (field == "jnt_actfrcrange"
+                                                and not model.jnt_actfrclimited[joint]):
+                continue  # said once, with its range, below
+            shown = np.round(value, 9).tolist()
+            if field == "jnt_actfrcrange":
+                findings.append(f"joint {name!r} has actuatorfrcrange {shown}: the actuators' "
+                                f"force on it is clipped")
+            else:
+                findings.append(f"joint {name!r} has {field}={shown} (a pure slide joint has "
+                                f"{np.round(pure, 9).tolist()})")
+    return findings
+
+
+def _shown(value) -> object:
+    value = np.asarray(value)
+    return value.tolist() if value.dtype == bool else np.round(value, 9).tolist()
+
+
+def _tendon_moments(model: mujoco.MjModel, data: mujoco.MjData, tendon: int) -> np.ndarray:
+    """(nv,) the tendon's length derivative along each dof, by differences of its length (the
+    layout of data.ten_J, dense or sparse, changes between MuJoCo releases)."""
+    probe = mujoco.MjData(model)
+    moments = np.zeros(model.nv)
+    for dof in range(model.nv):
+        joint = int(model.dof_jntid[dof])
+        if model.jnt_type[joint] not in (mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_HINGE):
+            moments[dof] = 1.0  # a ball or free joint: assume it may act
+            continue
+        lengths = []
+        for step in (-1e-6, 1e-6):
+            probe.qpos[:] = data.qpos
+            probe.qpos[model.jnt_qposadr[joint]] += step
+            mujoco.mj_kinematics(model, probe)
+            mujoco.mj_comPos(model, probe)
+            mujoco.mj_tendon(model, probe)
+            lengths.append(probe.ten_length[tendon])
+        moments[dof] = (lengths[1] - lengths[0]) / 2e-6
+    return moments
+
+
+def _elements(model: mujoco.MjModel, robot, dofs: list[int]) -> list[str]:
+    """Elements beyond the joints that act on the two dofs: tendons, equality constraints,
+    flexes, other actuators, plugins, gravity compensation, actuation switched off."""
+    findings = []
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    for t in range(model.ntendon):
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_TENDON, t) or f"#{t}"
+        moment = _tendon_moments(model, data, t)[dofs]
+        acting = [f"{prop}={_shown(getattr(model, 'tendon_' + prop)[t])}"
+                  for prop in TENDON_FORCES if hasattr(model, f"tendon_{prop}")
+                  and np.any(getattr(model, f"tendon_{prop}")[t])]
+        if acting and np.any(moment):
+            extra = (f", range {model.tendon_range[t].tolist()}" if model.tendon_limited[t]
+                     else "")
+            if model.tendon_stiffness[t]:
+                extra += f", spring length {model.tendon_lengthspring[t].tolist()}"
+            findings.append(f"tendon {name!r} acts on the robot's joints with "
+                            f"{', '.join(acting)}{extra}")
+    for e in np.flatnonzero(model.eq_active0):
+        kind = mujoco.mjtEq(int(model.eq_type[e])).name.removeprefix("mjEQ_").lower()
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_EQUALITY, int(e)) or f"#{e}"
+        findings.append(f"equality constraint {name!r} ({kind}) is active: a constraint the "
+                        f"planner does not have")
+    if model.nflex:
+        findings.append(f"the model has {model.nflex} flex object(s) (deformables)")
+    if model.nplugin:
+        findings.append(f"the model has {model.nplugin} engine plugin(s), whose forces the "
+                        f"survey cannot see")
+    others = sorted(set(range(model.nu)) - set(int(a) for a in robot.actuators))
+    for a in others:
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a) or f"#{a}"
+        findings.append(f"actuator {name!r} is not one of the robot's two (ax, ay): it can "
+                        f"push (a position or velocity actuator even at ctrl 0)")
+    for name, actuator in zip(("ax", "ay"), robot.actuators, strict=True):
+        if model.actuator_gaintype[actuator] != mujoco.mjtGain.mjGAIN_FIXED or np.any(
+                model.actuator_gainprm[actuator, 1:]):
+            findings.append(f"actuator {name!r} has a gain that varies (gaintype "
+                            f"{int(model.actuator_gaintype[actuator])}, gainprm "
+                            f"{np.round(model.actuator_gainprm[actuator, :3], 9).tolist()})")
+    if np.any(model.body_gravcomp) and np.any(model.opt.gravity):
+        findings.append("bodies have gravcomp: gravity is partly cancelled")
+    if model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_ACTUATION:
+        findings.append("actuation is disabled (<flag actuation=\"disable\"/>)")
     return findings
 
 

@@ -74,11 +74,20 @@ def build_plant(scenario: Scenario) -> Plant:
     from harness.plants.mujoco import MujocoPlant
 
     air = scenario.wind.gusts == "air"
-    return MujocoPlant(sim.model_path, dt=dt, timestep=sim.timestep, integrator=sim.integrator,
-                       mass=sim.mass, mass_scale=sim.mass_scale, actuator_tau=sim.actuator_tau,
-                       thrust_scale=sim.thrust_scale,
-                       density=scenario.wind.density if air else None,
-                       viscosity=scenario.wind.viscosity if air else None)
+    plant = MujocoPlant(sim.model_path, dt=dt, timestep=sim.timestep, integrator=sim.integrator,
+                        mass=sim.mass, mass_scale=sim.mass_scale, actuator_tau=sim.actuator_tau,
+                        thrust_scale=sim.thrust_scale,
+                        density=scenario.wind.density if air else None,
+                        viscosity=scenario.wind.viscosity if air else None)
+    # sim.mass means one thing, the file's mass: it scales thrust, kicks and gusts alike, so a
+    # different value would be a payload on the thrust and a stronger wind at once.
+    body = float(plant.model.body_subtreemass[plant.robot.body]) / sim.mass_scale
+    if abs(body - sim.mass) > 1e-9 * body:
+        raise ValueError(f"sim.mass={sim.mass:g} kg is not the mass of the robot in "
+                         f"{sim.model_path.name} ({body:g} kg): sim.mass turns thrust, kicks and "
+                         f"gusts into forces and must be the file's; for a payload the planner "
+                         f"does not know, use sim.mass_scale")
+    return plant
 
 
 def ideal_twin(scenario: Scenario) -> Scenario:
@@ -93,7 +102,7 @@ def ideal_twin(scenario: Scenario) -> Scenario:
     if scenario.wind.gusts == "air":
         raise ValueError("--twin: the ideal model has no aerodynamics to blow wind.gusts=air "
                          "through; a twin run needs wind.gusts=none or force")
-    sim = replace(scenario.sim, plant="analytic", mass_scale=1.0, actuator_tau=0.0,
+    sim = replace(scenario.sim, plant="analytic", mass=1.0, mass_scale=1.0, actuator_tau=0.0,
                   thrust_scale=1.0)
     return replace(scenario, sim=sim)
 

@@ -63,8 +63,11 @@ class SimConfig:
       model: MJCF file; a bare name is looked up in the project's models/ directory.
       integrator: MuJoCo integrator, one of INTEGRATORS (RK4 reproduces the ZOH model exactly).
       timestep: physics timestep in seconds; must divide the task's dt.
-      mass: kg the harness assumes when it turns accelerations into forces (ctrl = mass * u,
-        wind force = mass * w / dt): the mass the controllers plan with.
+      mass: kg of the MJCF's robot body, as the planner knows it: the harness turns every
+        acceleration into a force with it (thrust ctrl = mass * u, kicks mass * w / dt, force
+        gusts mass * g), so it must be the file's mass (refused otherwise; a payload the
+        planner does not know is mass_scale). MuJoCo only: the analytic plant refuses any
+        value but 1.
       mass_scale: the body's true mass (and inertia) is mass_scale times the file's: a payload
         the planner does not know about. MuJoCo only.
       actuator_tau: time constant [s] of a first-order lag between command and thrust, made by
@@ -284,6 +287,10 @@ class Scenario:
             raise ValueError(f"sim.actuator_tau={tau:g} is shorter than a physics step "
                              f"(sim.timestep={h:g}): the lag is not resolved and RK4 is "
                              f"unstable below ~0.36 timestep; use 0 (no lag) or >= {h:g}")
+        if self.sim.plant == "analytic" and self.sim.mass != 1.0:
+            raise ValueError(f"sim.mass={self.sim.mass:g} does nothing on the analytic plant "
+                             f"(it moves per unit mass, as the planner plans); leave it at 1, or "
+                             f"use sim.plant=mujoco with a body of that mass")
         if self.sim.plant == "analytic":
             wanted = self.sim.plant_physics()
             if self.wind.gusts == "air":

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 from harness import scenarios
 from harness.campaign.command import flags_named
 from harness.campaign.progress import Progress
@@ -42,6 +44,9 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
         from harness.experiment import load_factory
 
         load_factory(under_test)  # a module that cannot be imported fails now, in one line
+    if junit is not None and json_path is not None and not junit.startswith("/dev/") \
+            and os.path.realpath(junit) == os.path.realpath(json_path):
+        raise ValueError(f"--junit and --json name the same file {junit}; give each its own")
     for path in (junit, json_path):
         if path is not None:
             check_writable(path)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from xml.etree import ElementTree
 
@@ -69,8 +70,21 @@ def json_report(report: Report) -> str:
     return json_text(report.to_dict())
 
 
+# What XML 1.0 forbids (C0 controls but tab, newline and carriage return; surrogates; U+FFFE
+# and U+FFFF) and ANSI escape sequences (a controller's coloured exception): CI parsers reject
+# the first, and the second is noise in a report.
+_ANSI = re.compile(r"\x1b\[[0-?]*[ -/]*[@-~]|\x1b[@-_]")
+_NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+
+
+def xml_safe(text: str) -> str:
+    """`text` without ANSI codes, and with each character XML 1.0 forbids written as \\xNN."""
+    return _NOT_XML.sub(lambda m: f"\\x{ord(m.group()):02x}", _ANSI.sub("", str(text)))
+
+
 def junit_xml(report: Report) -> str:
-    """One testsuite, one testcase per check: FAIL as <failure>, INCONCLUSIVE as <skipped>."""
+    """One testsuite, one testcase per check: FAIL as <failure>, INCONCLUSIVE as <skipped>.
+    Every text goes through xml_safe, so the file parses whatever a message held."""
     counts = report.counts()
     suite = ElementTree.Element("testsuite", {
         "name": f"harness validate {report.suite.name}", "tests": str(len(report.verdicts)),
@@ -91,5 +105,9 @@ def junit_xml(report: Report) -> str:
         elif v.verdict == INCONCLUSIVE:
             ElementTree.SubElement(case, "skipped", {"message": v.reason})
         ElementTree.SubElement(case, "system-out").text = details
+    for element in suite.iter():
+        element.attrib = {k: xml_safe(v) for k, v in element.attrib.items()}
+        if element.text is not None:
+            element.text = xml_safe(element.text)
     ElementTree.indent(suite)
     return ElementTree.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"

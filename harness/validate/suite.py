@@ -11,9 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from harness import scenarios
-from harness.campaign import Configuration, configurations
+from harness.campaign import MAX_EPISODES, Configuration, check_size, configurations
 from harness.errors import SuiteError
-from harness.seeds import count_problem, seed_problem
+from harness.seeds import count_problem, seed_problem, seed_range
 
 # The shipped suites are package data of harness (pyproject's package-data).
 SUITES_DIR = Path(__file__).resolve().parent.parent / "suites"
@@ -120,8 +120,19 @@ def load_suite(path: str | Path | None = None) -> Suite:
         raise SuiteError(f"suite {path}: no [[check]] tables")
     checks, names = [], set()
     for index, entry in enumerate(raw):
-        label = f"suite {path}: check {entry.get('name', f'#{index + 1}')!r}"
+        if not isinstance(entry, dict):
+            raise SuiteError(f"suite {path}: check #{index + 1}: expected a [[check]] table, "
+                             f"got {_short(entry)}")
+        label = f"suite {path}: check {_short(entry.get('name', f'#{index + 1}'))}"
         check = _check(label, {**defaults, **entry})
+        if check.seeds > MAX_EPISODES:
+            raise SuiteError(f"{label}: field 'seeds': {check.seeds:.3g} is over the limit of "
+                             f"{MAX_EPISODES} episodes a campaign holds")
+        try:  # the seeds the campaign will store: within its int64 column
+            check_size(1, seed_range(first_seed, check.seeds))
+        except ValueError as error:
+            raise SuiteError(f"{label}: field 'first_seed': {str(error).replace('`', '')}") \
+                from None
         if check.name in names:
             raise SuiteError(f"{label}: the name is used twice")
         names.add(check.name)
@@ -149,22 +160,18 @@ def _check(label: str, entry: dict[str, Any]) -> Check:
     if entry["comparator"] not in COMPARATORS:
         raise SuiteError(f"{label}: field 'comparator': {entry['comparator']!r} is not one of "
                          f"{', '.join(COMPARATORS)}")
+    _check_types(label, entry)
     threshold = entry["threshold"]
-    if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) \
-            or not math.isfinite(threshold):
-        raise SuiteError(f"{label}: field 'threshold': expected a finite number, got "
-                         f"{threshold!r}")
     seeds = entry["seeds"]
     if count_problem(seeds) is not None:
-        raise SuiteError(f"{label}: field 'seeds': expected an integer >= 1, got {seeds!r}")
+        raise SuiteError(f"{label}: field 'seeds': expected an integer >= 1, got "
+                         f"{_short(seeds)}")
     if not str(entry["name"]).strip():
         raise SuiteError(f"{label}: field 'name': a check needs a name (what it claims)")
     radius = entry.get("radius")
-    if entry["statistic"] == "rate" and (isinstance(radius, bool)
-                                         or not isinstance(radius, (int, float))
-                                         or not math.isfinite(radius) or radius <= 0):
+    if entry["statistic"] == "rate" and not (_finite_number(radius) and radius > 0):
         raise SuiteError(f"{label}: field 'radius': statistic 'rate' needs a radius in m > 0, "
-                         f"got {radius!r}")
+                         f"got {_short(radius)}")
     if not isinstance(entry.get("hard", False), bool):
         raise SuiteError(f"{label}: field 'hard': expected true or false, got "
                          f"{entry['hard']!r}")
@@ -198,6 +205,43 @@ def _check(label: str, entry: dict[str, Any]) -> Check:
     except ValueError as error:
         raise SuiteError(f"{label}: {error}") from None
     return check
+
+
+def _check_types(label: str, entry: dict[str, Any]) -> None:
+    """The fields' types, and fields the check's statistic would ignore."""
+    if not _finite_number(entry["threshold"]):
+        raise SuiteError(f"{label}: field 'threshold': expected a finite number, got "
+                         f"{_short(entry['threshold'])}")
+    for field in ("name", "scenario", "metric", "statistic", "comparator"):
+        if not isinstance(entry[field], str):
+            raise SuiteError(f"{label}: field {field!r}: expected a string, got "
+                             f"{_short(entry[field])}")
+    if "controller" in entry and not (isinstance(entry["controller"], str)
+                                      and entry["controller"].strip()):
+        raise SuiteError(f"{label}: field 'controller': expected a controller name or "
+                         f"MODULE:FACTORY, got {_short(entry['controller'])}")
+    if "radius" in entry and entry["statistic"] != "rate":
+        raise SuiteError(f"{label}: field 'radius': only statistic 'rate' uses a radius (this "
+                         f"check's is {entry['statistic']!r}); remove it")
+    if "against" in entry and entry["statistic"] != "paired":
+        raise SuiteError(f"{label}: field 'against': only statistic 'paired' compares with "
+                         f"another controller (this check's is {entry['statistic']!r}); remove it")
+
+
+def _finite_number(value) -> bool:
+    """A TOML number that is a finite float (a 400-digit integer is not: float() overflows)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return False
+    try:
+        return math.isfinite(float(value))
+    except OverflowError:
+        return False
+
+
+def _short(value) -> str:
+    """A value as a message shows it: repr, at most 40 characters (a 400-digit number)."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:20]}...({len(text)} characters)"
 
 
 def controllers_of(check: Check, under_test: str) -> list[str]:

@@ -95,7 +95,7 @@ def seeds_to_decide(n: int, value: float, ci: tuple[float, float], threshold: fl
 def _rows(table: pa.Table, configuration: Configuration, seeds: range) -> pa.Table:
     mask = pc.and_(pc.equal(table.column("config_hash"), configuration.config_hash),
                    pc.and_(pc.greater_equal(table.column("seed"), seeds.start),
-                           pc.less(table.column("seed"), seeds.stop)))
+                           pc.less_equal(table.column("seed"), seeds[-1])))
     return table.filter(mask).sort_by("seed")
 
 

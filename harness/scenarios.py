@@ -277,11 +277,19 @@ class Scenario:
         if self.timing.latency == "none" and self.timing.cpu_factor != 1.0:
             idle.append("timing.cpu_factor")
         if idle:
-            needs = "wind.gusts=force or air" if any(k.startswith("wind.") for k in idle) \
-                else "timing.latency=measured"
+            # What each idle key needs: the medium only matters to air; the gust process to
+            # either kind of gust; the CPU factor to measured latency.
+            needs = dict.fromkeys("wind.gusts=air" if k in ("wind.density", "wind.viscosity")
+                                  else "wind.gusts=force or air" if k.startswith("wind.")
+                                  else "timing.latency=measured" for k in idle)
             raise ValueError(f"{', '.join(idle)} would have no effect as configured (wind.gusts="
                              f"{self.wind.gusts}, timing.latency={self.timing.latency}): "
-                             f"set {needs} too")
+                             f"set {' and '.join(needs)} too")
+        physics_steps = self.n_intervals * round(self.task.dt / self.sim.timestep)
+        if self.timing.delay_steps >= physics_steps:
+            raise ValueError(f"timing.delay_steps={self.timing.delay_steps} is not shorter than "
+                             f"the episode ({physics_steps} physics steps): no command would "
+                             f"ever reach the plant")
         tau, h = self.sim.actuator_tau, self.sim.timestep
         if 0 < tau < h:
             raise ValueError(f"sim.actuator_tau={tau:g} is shorter than a physics step "

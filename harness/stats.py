@@ -249,12 +249,12 @@ def worst_seeds(table: pa.Table, config, *, count: int = WORST) -> list[dict]:
     for i in ranked[:count]:
         if raised[i]:
             why = f"error: {errors[i]}"
+        elif diverged[i]:  # before the bound: a diverged episode's controls are not a claim
+            why = "diverged"
         elif violations[i]:
             why = f"bound violated on {int(violations[i])} physics steps"
         elif failures[i]:
             why = f"{int(failures[i])} solver failures"
-        elif diverged[i]:
-            why = "diverged"
         else:
             why = "largest final error"
         out.append({"seed": seeds[i],
@@ -272,7 +272,11 @@ def _number(value, digits: int = 3) -> str:
 
 
 def _fixed(value) -> str:
-    return "-" if value is None else f"{value:.4f}"
+    """Four decimals, or four significant digits beyond 1e5 (a 1e200 control is 1e+200, not
+    200 digits)."""
+    if value is None:
+        return "-"
+    return f"{value:.4g}" if abs(value) >= 1e5 else f"{value:.4f}"
 
 
 def _interval(value, ci, *, percent: bool = False) -> str:

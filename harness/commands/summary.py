@@ -14,6 +14,11 @@ def _number(value, spec: str) -> str:
     return "diverged" if value is None else format(value, spec)
 
 
+def _norm(value: float) -> str:
+    """Four decimals, or four significant digits beyond 1e5 (1e+200, not 200 digits)."""
+    return f"{value:.4g}" if abs(value) >= 1e5 else f"{value:.4f}"
+
+
 def _ms(value) -> str:
     return "-" if value is None else f"{value:.2f} ms"
 
@@ -49,7 +54,7 @@ def summary_text(result: Run, data: dict) -> str:
             ("final position error", f"{data['final_position_error']:.4g} m"),
             ("final state error", f"{data['final_state_error']:.4g}"),
         ]
-    rows.append(("max ||u||", f"{data['max_control_norm']:.4f} (a_max {scenario.task.a_max:g});"
+    rows.append(("max ||u||", f"{_norm(data['max_control_norm'])} (a_max {scenario.task.a_max:g});"
                               f" bound violations: {violation}"))
     if data["realised_cost"] is not None:
         rows.append(("realised cost", f"{data['realised_cost']:.2f} (eq. 8 on the executed "
@@ -96,7 +101,7 @@ def comparison_table(runs: list[Run], reports: list[dict]) -> str:
         ("plant", lambda r: r["sim"]),
         ("final position error [m]", lambda r: _number(r["final_position_error"], ".4g")),
         ("final state error", lambda r: _number(r["final_state_error"], ".4g")),
-        ("max ||u||", lambda r: f"{r['max_control_norm']:.4f}"),
+        ("max ||u||", lambda r: _norm(r["max_control_norm"])),
         ("bound violations", lambda r: str(r["bound_violation_steps"])),
         ("realised cost", lambda r: _number(r["realised_cost"], ".1f")),
         ("median solve [ms]", lambda r: _ms(r["solve_ms"]["median"]).removesuffix(" ms")),

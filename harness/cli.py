@@ -178,12 +178,15 @@ def _add_campaign(campaign) -> None:
     campaign.add_argument("--sweep", action="append", default=[], metavar="KEY=V1,V2,...",
                           help="run every value of a config key (repeatable: the cartesian "
                           "product)")
-    where = campaign.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, metavar="W",
-                       help="worker processes (default: the number of cores)")
-    where.add_argument("--dask", metavar="ADDRESS|local", help="run on Dask: 'local' starts a "
-                       "LocalCluster here, tcp://HOST:PORT uses a running scheduler (needs "
-                       "pip install -e '.[dask]')")
+    campaign.add_argument("--workers", type=int, metavar="W",
+                          help="worker processes, or with --dask local the LocalCluster's "
+                          "(default: the number of cores)")
+    campaign.add_argument("--dask", metavar="ADDRESS|local", help="run on Dask: 'local' starts "
+                          "a LocalCluster here, tcp://HOST:PORT uses a running scheduler "
+                          "(needs pip install -e '.[dask]')")
+    campaign.add_argument("--worker-timeout", type=float, default=120.0, metavar="S",
+                          help="with --dask: give up when the scheduler has had no workers "
+                          "for S seconds (default 120); it says it is waiting meanwhile")
     campaign.add_argument("--out", metavar="DIR", help="campaign directory (default "
                           "recordings/campaigns/<scenarios, sweeps and seeds>)")
     campaign.add_argument("--resume", action="store_true",
@@ -243,7 +246,8 @@ def _cmd_campaign(args) -> int:
         requires=args.requires, workers=args.workers, dask=args.dask, out=args.out,
         resume=args.resume,
         radius=args.radius, record=not args.no_record, png=args.png, json_path=args.json,
-        quiet=args.quiet, allow_version_mix=args.allow_version_mix)
+        quiet=args.quiet, allow_version_mix=args.allow_version_mix,
+        worker_timeout=args.worker_timeout)
 
 
 def _cmd_falsify(args) -> int:

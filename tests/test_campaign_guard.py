@@ -35,7 +35,7 @@ QUICK = ["steps=20"]  # 20 intervals on the analytic plant: ~3 ms an episode
 
 
 @contextlib.contextmanager
-def threads(workers=None, dask=None):
+def threads(workers=None, dask=None, worker_timeout=None):
     """An executor without processes: these tests are about the directory, not the workers."""
     with cf.ThreadPoolExecutor(workers or 1) as pool:
         yield CampaignExecutor(pool, workers or 1, "threads")
@@ -60,6 +60,8 @@ def _contender(directory: str, seeds: int, barrier, results) -> None:
                                         record=False, quiet=True)
     except (UsageError, ValueError) as error:
         code = str(error)
+    except BaseException as error:  # noqa: BLE001 (said to the parent, which fails on it)
+        code = f"unexpected {error!r}"
     results.put(code)
 
 

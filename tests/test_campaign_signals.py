@@ -81,14 +81,17 @@ def test_ctrl_c_writes_what_finished_then_stops_and_leaves_no_process(presses, t
     for _ in range(presses):
         os.killpg(process.pid, signal.SIGINT)  # as a terminal sends it: to the group
         time.sleep(0.05)
-    assert process.wait(timeout=20) == 130
+    code = process.wait(timeout=20)
     stopped = time.monotonic() - pressed
+    # A second Ctrl-C may land anywhere, the interpreter's exit included: it then ends by the
+    # signal itself (-SIGINT), as Python does for an interrupt nothing handled.
+    assert code == 130 or (presses == 2 and code == -signal.SIGINT), code
     assert stopped < 10, f"took {stopped:.1f} s to stop"
     assert not none_survive(family)
     written = read_rows(directory)
     text = "".join(lines)
-    assert "interrupted" in text and "--resume" in text
     if presses == 1:
+        assert "interrupted" in text and "--resume" in text
         assert written is not None and written.num_rows > 0, text
         assert f"{written.num_rows} episode(s) this run wrote" in text, text
     assert not list(directory.rglob("*.partial"))

@@ -28,10 +28,10 @@ from harness.campaign.dataset import (
     prepare_directory,
     remove_empty,
 )
-from harness.campaign.executors import check_workers, open_executor
+from harness.campaign.executors import WORKER_TIMEOUT, check_workers, open_executor
 from harness.campaign.progress import Progress
 from harness.campaign.rows import SUCCESS_RADIUS
-from harness.campaign.schedule import CampaignResult, check_size, run_campaign
+from harness.campaign.schedule import CampaignResult, check_budgets, check_size, run_campaign
 from harness.errors import ParameterError, UsageError
 from harness.experiment import prepare
 from harness.files import check_writable, json_text, write_text
@@ -41,7 +41,7 @@ from harness.seeds import seed_range
 FLAGS = {"seeds": "--seeds", "first_seed": "--first-seed", "sweep": "--sweep",
          "overrides": "--set", "sim": "--sim", "workers": "--workers", "dask": "--dask",
          "directory": "--out", "resume": "--resume", "radius": "--radius",
-         "allow_version_mix": "--allow-version-mix"}
+         "allow_version_mix": "--allow-version-mix", "worker_timeout": "--worker-timeout"}
 
 
 @contextlib.contextmanager
@@ -59,7 +59,8 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             workers: int | None = None, dask: str | None = None,
             out: str | None = None, resume: bool = False, radius: float = SUCCESS_RADIUS,
             record: bool = True, png: bool = False, json_path: str | None = None,
-            quiet: bool = False, allow_version_mix: bool = False) -> int:
+            quiet: bool = False, allow_version_mix: bool = False,
+            worker_timeout: float = WORKER_TIMEOUT) -> int:
     """`python -m harness campaign`: validate everything, run, write and print the outputs.
 
     Raises:
@@ -73,6 +74,11 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
         configs = configurations(names, sweeps=parsed, overrides=overrides, sim=sim,
                                  controller=controller, requires=requires)
         check_size(len(configs), seed_span)
+        check_workers(workers, dask)
+        if not worker_timeout > 0:
+            raise ParameterError(f"`worker_timeout` must be > 0 s, got {worker_timeout:g}")
+        _workers_note(workers, dask)
+        check_budgets(configs)  # before a plan is built: task.K=2000000 would not fit
         _prepare_all(configs)
         if out is not None and not out.strip():
             raise ParameterError("`directory` is empty; give a directory, or leave --out out "
@@ -87,13 +93,13 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             from harness.plot import require_matplotlib
 
             require_matplotlib()
-        check_workers(workers)
         # DIR is held before anything in it is read, made or removed: a second campaign there
         # is refused as "in use" and touches nothing of the first's.
         with exclusive(directory):
             result = _run_held(configs, seed_span, directory, resume=resume, workers=workers,
                                dask=dask, radius=radius, quiet=quiet,
-                               allow_version_mix=allow_version_mix)
+                               allow_version_mix=allow_version_mix,
+                               worker_timeout=worker_timeout)
             if result is None:
                 return 130
             _write_outputs(result, directory, record=record, png=png, json_path=json_path,
@@ -112,7 +118,8 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
 
 def _run_held(configs: Sequence[Configuration], seed_span: range, directory: Path, *,
               resume: bool, workers: int | None, dask: str | None, radius: float,
-              quiet: bool, allow_version_mix: bool) -> CampaignResult | None:
+              quiet: bool, allow_version_mix: bool,
+              worker_timeout: float) -> CampaignResult | None:
     """The campaign, DIR held; None when interrupted (what finished is on disk, said)."""
     manifest_existed = (directory / MANIFEST).is_file()
     try:
@@ -121,7 +128,8 @@ def _run_held(configs: Sequence[Configuration], seed_span: range, directory: Pat
         prepare_directory(directory, configs, resume=resume,
                           allow_version_mix=allow_version_mix)
         progress = None if quiet else Progress()
-        with open_executor(workers=workers, dask=dask) as executor:
+        with open_executor(workers=workers, dask=dask,
+                           worker_timeout=worker_timeout) as executor:
             return run_campaign(configs, seed_span, directory=directory, executor=executor,
                                 resume=True, radius=radius, progress=progress,
                                 allow_version_mix=allow_version_mix, held=True)
@@ -166,6 +174,16 @@ def _own_files_refused(json_path: str, directory: Path, *, record: bool) -> None
         raise UsageError(f"--json {json_path} is one of the campaign's own files in {directory} "
                          f"(its manifest, summary, lock, recording or results); give another "
                          f"path")
+
+
+def _workers_note(workers: int | None, dask: str | None) -> None:
+    """More worker processes than cores is allowed (a test of the scheduling), but the
+    episodes then share cores: wall and solve times are inflated, rows are not."""
+    cores = os.cpu_count() or 1
+    if workers is not None and workers > cores and (dask is None or dask == "local"):
+        print(f"{PROG}: note: --workers {workers} on {cores} cores: the workers share them, so "
+              f"the wall and solve times in the rows are inflated (the rows are the same)",
+              file=sys.stderr)
 
 
 def _prepare_all(configs: Sequence[Configuration]) -> None:

@@ -15,6 +15,7 @@ from harness.campaign.workers import worker_started
 from harness.errors import ParameterError, one_line
 
 DASK_CONNECT_TIMEOUT = "10s"
+WORKER_TIMEOUT = 120.0  # s a Dask scheduler may have no workers before a campaign gives up
 
 
 def start_method() -> str:
@@ -47,10 +48,16 @@ class CampaignExecutor:
     """
 
     def __init__(self, executor: cf.Executor, workers: int, description: str,
-                 restart: Callable[[], cf.Executor] | None = None):
+                 restart: Callable[[], cf.Executor] | None = None,
+                 live_workers: Callable[[], int] | None = None,
+                 worker_timeout: float = WORKER_TIMEOUT):
         self.executor, self.workers, self.description = executor, workers, description
         self._restart = restart
         self.abandoned = False
+        # A cluster's workers come and go: how many are there now (None: a pool's are ours),
+        # and how long the scheduler waits with none before it gives up.
+        self.live_workers = live_workers
+        self.worker_timeout = worker_timeout
 
     def submit(self, fn, *args) -> cf.Future:
         return self.executor.submit(fn, *args)
@@ -75,22 +82,34 @@ class CampaignExecutor:
         self.executor.shutdown(wait=False, cancel_futures=True)
 
 
-def check_workers(workers: int | None) -> None:
-    """Raises ParameterError: `workers` given and below 1."""
+def check_workers(workers: int | None, dask: str | None = None) -> None:
+    """Raises ParameterError: `workers` given and below 1, or given with a scheduler's
+    address (whose workers are the cluster's)."""
     if workers is not None and workers < 1:
         raise ParameterError(f"`workers` must be >= 1, got {workers}")
+    if dask is not None and dask != "local" and workers is not None:
+        raise ParameterError(f"`workers` {workers}: the workers of `dask` {dask} are the "
+                             f"cluster's (started with dask worker); leave `workers` out")
 
 
 @contextlib.contextmanager
-def open_executor(*, workers: int | None = None,
-                  dask: str | None = None) -> Iterator[CampaignExecutor]:
+def open_executor(*, workers: int | None = None, dask: str | None = None,
+                  worker_timeout: float = WORKER_TIMEOUT) -> Iterator[CampaignExecutor]:
     """A process pool of `workers` (default: the cores), or Dask: "local" starts a LocalCluster
     of `workers` single-threaded worker processes, "tcp://HOST:PORT" connects to a scheduler.
 
+    Args:
+      worker_timeout: s a Dask scheduler may have no workers (none yet, or all died) before
+        the campaign gives up; it says it is waiting meanwhile.
+
     Raises:
-      ParameterError: workers < 1, Dask not installed, or the scheduler cannot be reached.
+      ParameterError: workers < 1, `workers` with a scheduler's address (its workers are the
+        cluster's), Dask not installed, or the scheduler cannot be reached.
     """
-    check_workers(workers)
+    check_workers(workers, dask)
+    if not (isinstance(worker_timeout, (int, float)) and worker_timeout > 0):
+        raise ParameterError(f"`worker_timeout` must be a number of seconds > 0, got "
+                             f"{worker_timeout!r}")
     if dask is None:
         count = workers or os.cpu_count() or 1
         context = preloaded_context()
@@ -121,9 +140,11 @@ def open_executor(*, workers: int | None = None,
             stack.enter_context(dask_config.config.set(
                 {"distributed.worker.multiprocessing-method": preloaded_context()
                  .get_start_method()}))
+            # scheduler_port=0: a free port, not 8786 (whose "already in use" warning, when
+            # another scheduler runs, is Dask's and not ours to print).
             cluster = stack.enter_context(distributed.LocalCluster(
                 n_workers=count, threads_per_worker=1, processes=True,
-                dashboard_address=None))
+                dashboard_address=None, scheduler_port=0))
             client = stack.enter_context(distributed.Client(cluster))
             description = f"Dask LocalCluster of {count} worker processes"
         else:
@@ -137,5 +158,7 @@ def open_executor(*, workers: int | None = None,
                         for w in client.scheduler_info()["workers"].values()) or 1
             description = f"Dask at {dask} ({count} worker threads)"
         # pure=False: a chunk re-run after a worker died must run again, not be deduplicated.
-        yield CampaignExecutor(client.get_executor(pure=False), count, description)
+        yield CampaignExecutor(client.get_executor(pure=False), count, description,
+                               live_workers=lambda: len(client.nthreads()),
+                               worker_timeout=worker_timeout)
 

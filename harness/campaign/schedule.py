@@ -247,9 +247,47 @@ def _execute(configs: Sequence[Configuration], seeds: range, done: set[tuple[str
     return deaths
 
 
+WORKER_POLL = 2.0  # s between looks at a cluster's workers while nothing finishes
+
+
+def _timeout(writer: PartWriter, executor: CampaignExecutor) -> float | None:
+    due = writer.seconds_left()
+    if executor.live_workers is None:
+        return due
+    return WORKER_POLL if due is None else min(due, WORKER_POLL)
+
+
+def _no_workers(executor: CampaignExecutor, since: float | None,
+                progress: Progress | None) -> float | None:
+    """While nothing finishes on a cluster: since when it has had no workers (None: it has
+    some, or something finished). Says once that it waits; gives up after worker_timeout.
+
+    Raises:
+      ParameterError: no workers for worker_timeout seconds.
+    """
+    if executor.live_workers is None or executor.live_workers() > 0:
+        return None
+    now = time.monotonic()
+    if since is None:
+        message = (f"campaign: waiting for workers: {executor.description} has none (giving "
+                   f"up after {executor.worker_timeout:g} s)")
+        if progress is not None:
+            progress.write(message)
+        else:
+            import sys
+
+            print(message, file=sys.stderr, flush=True)
+        return now
+    if now - since > executor.worker_timeout:
+        raise ParameterError(f"`dask`: {executor.description} has had no workers for "
+                             f"{executor.worker_timeout:g} s; start some (dask worker ADDRESS "
+                             f"--nthreads 1), or raise `worker_timeout`")
+    return since
+
+
 def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: CampaignExecutor,
           writer: PartWriter, progress: Progress | None) -> int:
-    deaths = 0
+    deaths, idle = 0, None
     while pending or in_flight:
         while pending and len(in_flight) < limit:
             # A re-run after a death runs alone: a broken pool fails every chunk in flight,
@@ -263,8 +301,9 @@ def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: Cam
             except BrokenProcessPool:
                 pending.appendleft(chunk)
                 executor.restart()
-        finished, _ = cf.wait(list(in_flight), timeout=writer.seconds_left(),
+        finished, _ = cf.wait(list(in_flight), timeout=_timeout(writer, executor),
                               return_when=cf.FIRST_COMPLETED)
+        idle = _no_workers(executor, idle if not finished else None, progress)
         broken = False
         for future in finished:
             config, chunk_seeds, retried = in_flight.pop(future)

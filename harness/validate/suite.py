@@ -11,7 +11,13 @@ from pathlib import Path
 from typing import Any
 
 from harness import scenarios
-from harness.campaign import MAX_EPISODES, Configuration, check_size, configurations
+from harness.campaign import (
+    MAX_EPISODES,
+    Configuration,
+    check_budgets,
+    check_size,
+    configurations,
+)
 from harness.errors import SuiteError
 from harness.seeds import count_problem, seed_problem, seed_range
 
@@ -197,7 +203,7 @@ def _check(label: str, entry: dict[str, Any]) -> Check:
                   against=entry.get("against"), hard=bool(entry.get("hard", False)), sim=sim)
     try:  # the overrides and controllers must resolve now, before any episode runs
         for controller in controllers_of(check, DEFAULT_CONTROLLER):
-            configuration_of(check, controller)
+            check_budgets([configuration_of(check, controller)])  # fits, as run requires
             if controller not in scenarios.BUILTIN_CONTROLLERS:
                 from harness.experiment import load_factory
 

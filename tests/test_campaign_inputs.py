@@ -1,6 +1,7 @@
 """Campaign inputs that used to be a traceback, a hang or a misleading line: each is one line
 naming the right thing, exit 2, before any episode (or, for a note, said and run)."""
 
+import contextlib
 import time
 from pathlib import Path
 
@@ -145,3 +146,23 @@ def test_a_scheduler_without_workers_says_it_waits_then_gives_up(tmp_path, capsy
     err = capsys.readouterr().err
     assert "waiting for workers" in err and "giving up after 1 s" in err
     assert err.strip().splitlines()[-1].endswith("or raise --worker-timeout"), err
+
+
+@pytest.mark.dask
+def test_dask_local_takes_workers_and_prints_no_port_warning():
+    """Another scheduler's dashboard on 8787 made Dask warn in its own words; --workers sizes
+    the LocalCluster (it was refused with --dask)."""
+    import socket
+    import warnings
+
+    from harness.campaign import open_executor
+
+    taken = socket.socket()
+    with contextlib.suppress(OSError):
+        taken.bind(("127.0.0.1", 8787))
+        taken.listen()
+    with taken, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with open_executor(dask="local", workers=1) as executor:
+            assert executor.workers == 1 and "LocalCluster of 1" in executor.description
+    assert not [w for w in caught if "Port" in str(w.message)], [str(w.message) for w in caught]

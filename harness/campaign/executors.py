@@ -140,11 +140,11 @@ def open_executor(*, workers: int | None = None, dask: str | None = None,
             stack.enter_context(dask_config.config.set(
                 {"distributed.worker.multiprocessing-method": preloaded_context()
                  .get_start_method()}))
-            # scheduler_port=0: a free port, not 8786 (whose "already in use" warning, when
-            # another scheduler runs, is Dask's and not ours to print).
+            # Free ports for the scheduler and its HTTP server, not 8786 and 8787: when another
+            # cluster holds those, Dask's "already in use" warning is not ours to print.
             cluster = stack.enter_context(distributed.LocalCluster(
                 n_workers=count, threads_per_worker=1, processes=True,
-                dashboard_address=None, scheduler_port=0))
+                dashboard_address=":0", scheduler_port=0))
             client = stack.enter_context(distributed.Client(cluster))
             description = f"Dask LocalCluster of {count} worker processes"
         else:

@@ -80,3 +80,14 @@ def test_junit_parses_with_control_characters_and_ansi_codes_in_messages():
         or "\\x00" in failure.get("message")
     assert "\x1b" not in text and root.find("testcase").get("name") == "a bold check\\x01"
     assert root.find("properties/property").get("value") == "user:make"
+
+
+def test_reports_inside_the_kept_campaigns_are_refused(tmp_path, capsys):
+    path = tmp_path / "ok.toml"
+    path.write_text(CHECK)
+    kept = tmp_path / "kept"
+    assert main(["validate", str(path), "--out", str(kept), "--json",
+                 str(kept / "seeds-4" / "campaign.json")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "inside --out" in err, err
+    assert not kept.exists()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
 from harness import scenarios
 from harness.campaign.command import flags_named
@@ -47,6 +48,7 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
     if junit is not None and json_path is not None and not junit.startswith("/dev/") \
             and os.path.realpath(junit) == os.path.realpath(json_path):
         raise ValueError(f"--junit and --json name the same file {junit}; give each its own")
+    _outside_campaigns(out, junit=junit, json_path=json_path)
     for path in (junit, json_path):
         if path is not None:
             check_writable(path)
@@ -61,3 +63,18 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
         write_text(junit, junit_xml(report))
         print(f"wrote {junit}")
     return 1 if report.failed else 0
+
+
+def _outside_campaigns(out: str | None, **paths: str | None) -> None:
+    """A report inside --out's campaigns (DIR/seeds-N/) would replace one of their files."""
+    if out is None:
+        return
+    home = Path(os.path.realpath(out))
+    for name, path in paths.items():
+        if path is None:
+            continue
+        target = Path(os.path.realpath(path))
+        if home in target.parents and target.relative_to(home).parts[0].startswith("seeds-"):
+            flag = "--junit" if name == "junit" else "--json"
+            raise ValueError(f"{flag} {path} is inside --out {out}'s campaigns (seeds-N/); give "
+                             f"a path outside them")

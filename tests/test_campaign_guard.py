@@ -248,3 +248,11 @@ def test_rows_a_fresh_controller_does_not_reproduce_are_flagged(controller, repr
         assert flagged and flagged[0]["config"].startswith("lqr-wind")
         assert any(r[REPLAYED] == 0.0 for r in checked)
         assert "did not reproduce" in campaign_command.warnings(result.summary)[0]
+
+
+def test_measured_latency_is_not_taken_for_a_non_deterministic_controller(tmp_path):
+    """Its holds follow the wall clock (README: not reproducible): no row is re-run."""
+    configs = configurations(["lqr-wind"], sim="analytic",
+                             overrides=[*QUICK, "timing.latency=measured"])
+    result = run(tmp_path / "measured", range(8), configs=configs)
+    assert REPLAYED not in result.rows.column_names and result.summary["not_reproduced"] == []

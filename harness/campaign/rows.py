@@ -105,8 +105,8 @@ def replay_check(configuration: Configuration, setup: Setup, row: dict) -> None:
     the same row: a controller that keeps state across reset, or draws unseeded random
     numbers, gives rows its replay command does not reproduce. One seed a chunk (its last,
     after the most episodes on the reused controller), on a Setup that had run before."""
-    if row["error"] is not None:
-        return
+    if row["error"] is not None or configuration.scenario.timing.latency == "measured":
+        return  # measured latency follows the wall clock: its rows are not meant to replay
     fresh = dataclasses.replace(setup, controller=setup.make_controller())
     again = episode_row(configuration, fresh, row["seed"])
     same = again["error"] is None and all(

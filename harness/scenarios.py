@@ -63,8 +63,11 @@ class SimConfig:
       model: MJCF file; a bare name is looked up in the project's models/ directory.
       integrator: MuJoCo integrator, one of INTEGRATORS (RK4 reproduces the ZOH model exactly).
       timestep: physics timestep in seconds; must divide the task's dt.
-      mass: kg the harness assumes when it turns accelerations into forces (ctrl = mass * u,
-        wind force = mass * w / dt): the mass the controllers plan with.
+      mass: kg of the MJCF's robot body, as the planner knows it: the harness turns every
+        acceleration into a force with it (thrust ctrl = mass * u, kicks mass * w / dt, force
+        gusts mass * g), so it must be the file's mass (refused otherwise; a payload the
+        planner does not know is mass_scale). MuJoCo only: the analytic plant refuses any
+        value but 1.
       mass_scale: the body's true mass (and inertia) is mass_scale times the file's: a payload
         the planner does not know about. MuJoCo only.
       actuator_tau: time constant [s] of a first-order lag between command and thrust, made by
@@ -275,16 +278,28 @@ class Scenario:
         if self.timing.latency == "none" and self.timing.cpu_factor != 1.0:
             idle.append("timing.cpu_factor")
         if idle:
-            needs = "wind.gusts=force or air" if any(k.startswith("wind.") for k in idle) \
-                else "timing.latency=measured"
+            # What each idle key needs: the medium only matters to air; the gust process to
+            # either kind of gust; the CPU factor to measured latency.
+            needs = dict.fromkeys("wind.gusts=air" if k in ("wind.density", "wind.viscosity")
+                                  else "wind.gusts=force or air" if k.startswith("wind.")
+                                  else "timing.latency=measured" for k in idle)
             raise ValueError(f"{', '.join(idle)} would have no effect as configured (wind.gusts="
                              f"{self.wind.gusts}, timing.latency={self.timing.latency}): "
-                             f"set {needs} too")
+                             f"set {' and '.join(needs)} too")
+        physics_steps = self.n_intervals * round(self.task.dt / self.sim.timestep)
+        if self.timing.delay_steps >= physics_steps:
+            raise ValueError(f"timing.delay_steps={self.timing.delay_steps} is not shorter than "
+                             f"the episode ({physics_steps} physics steps): no command would "
+                             f"ever reach the plant")
         tau, h = self.sim.actuator_tau, self.sim.timestep
         if 0 < tau < h:
             raise ValueError(f"sim.actuator_tau={tau:g} is shorter than a physics step "
                              f"(sim.timestep={h:g}): the lag is not resolved and RK4 is "
                              f"unstable below ~0.36 timestep; use 0 (no lag) or >= {h:g}")
+        if self.sim.plant == "analytic" and self.sim.mass != 1.0:
+            raise ValueError(f"sim.mass={self.sim.mass:g} does nothing on the analytic plant "
+                             f"(it moves per unit mass, as the planner plans); leave it at 1, or "
+                             f"use sim.plant=mujoco with a body of that mass")
         if self.sim.plant == "analytic":
             wanted = self.sim.plant_physics()
             if self.wind.gusts == "air":

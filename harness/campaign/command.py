@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -18,17 +19,19 @@ from harness.campaign.configs import (
     parse_sweep,
 )
 from harness.campaign.dataset import (
+    LOCK,
     MANIFEST,
     RECORDING,
     RESULTS,
     SUMMARY,
+    exclusive,
     prepare_directory,
     remove_empty,
 )
-from harness.campaign.executors import check_workers, open_executor
+from harness.campaign.executors import WORKER_TIMEOUT, check_workers, open_executor
 from harness.campaign.progress import Progress
 from harness.campaign.rows import SUCCESS_RADIUS
-from harness.campaign.schedule import CampaignResult, check_size, run_campaign
+from harness.campaign.schedule import CampaignResult, check_budgets, check_size, run_campaign
 from harness.errors import ParameterError, UsageError
 from harness.experiment import prepare
 from harness.files import check_writable, json_text, write_text
@@ -37,7 +40,8 @@ from harness.seeds import seed_range
 # The library's parameters as this command's flags (harness.errors.ParameterError).
 FLAGS = {"seeds": "--seeds", "first_seed": "--first-seed", "sweep": "--sweep",
          "overrides": "--set", "sim": "--sim", "workers": "--workers", "dask": "--dask",
-         "directory": "--out", "resume": "--resume", "radius": "--radius"}
+         "directory": "--out", "resume": "--resume", "radius": "--radius",
+         "allow_version_mix": "--allow-version-mix", "worker_timeout": "--worker-timeout"}
 
 
 @contextlib.contextmanager
@@ -55,7 +59,8 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             workers: int | None = None, dask: str | None = None,
             out: str | None = None, resume: bool = False, radius: float = SUCCESS_RADIUS,
             record: bool = True, png: bool = False, json_path: str | None = None,
-            quiet: bool = False, html: str | None = None) -> int:
+            quiet: bool = False, html: str | None = None, allow_version_mix: bool = False,
+            worker_timeout: float = WORKER_TIMEOUT) -> int:
     """`python -m harness campaign`: validate everything, run, write and print the outputs.
 
     Raises:
@@ -69,11 +74,20 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
         configs = configurations(names, sweeps=parsed, overrides=overrides, sim=sim,
                                  controller=controller, requires=requires)
         check_size(len(configs), seed_span)
+        check_workers(workers, dask)
+        if not worker_timeout > 0:
+            raise ParameterError(f"`worker_timeout` must be > 0 s, got {worker_timeout:g}")
+        _workers_note(workers, dask)
+        check_budgets(configs)  # before a plan is built: task.K=2000000 would not fit
         _prepare_all(configs)
+        if out is not None and not out.strip():
+            raise ParameterError("`directory` is empty; give a directory, or leave --out out "
+                                 "for the default")
         directory = Path(out) if out else default_directory(names, parsed, [*overrides,
                                                                             *requires], sim,
                                                             controller, seed_span)
         if json_path:
+            _own_files_refused(json_path, directory, record=record)
             check_writable(json_path)
         if html:
             from harness.html_report import check_target
@@ -83,29 +97,19 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             from harness.plot import require_matplotlib
 
             require_matplotlib()
-        check_workers(workers)
-        manifest_existed = (directory / MANIFEST).is_file()
-        # Refusals (a non-empty DIR, another campaign's) come now, before Dask is reached; the
-        # run below then reopens the directory this call has just made or checked.
-        prepare_directory(directory, configs, resume=resume)
-        progress = None if quiet else Progress()
-        try:
-            with open_executor(workers=workers, dask=dask) as executor:
-                result = run_campaign(configs, seed_span, directory=directory,
-                                      executor=executor, resume=True, radius=radius,
-                                      progress=progress)
-        except KeyboardInterrupt:
-            print(f"{PROG}: interrupted; the finished episodes are in {directory}: the same "
-                  f"command with --resume runs the rest", file=sys.stderr)
-            return 130
-        except ValueError:
-            if not manifest_existed and not any((directory / RESULTS).glob("part-*")):
-                remove_empty(directory)  # e.g. an unreachable scheduler: leave nothing behind
-            raise
+        # DIR is held before anything in it is read, made or removed: a second campaign there
+        # is refused as "in use" and touches nothing of the first's.
+        with exclusive(directory):
+            result = _run_held(configs, seed_span, directory, resume=resume, workers=workers,
+                               dask=dask, radius=radius, quiet=quiet,
+                               allow_version_mix=allow_version_mix,
+                               worker_timeout=worker_timeout)
+            if result is None:
+                return 130
+            _write_outputs(result, directory, record=record, png=png, json_path=json_path,
+                           radius=radius, html=html)
     from harness import stats  # as in schedule: not in the workers' preloaded imports
 
-    _write_outputs(result, directory, record=record, png=png, json_path=json_path,
-                   radius=radius, html=html)
     # The numbers are written either way; an episode that raised or diverged is a failure of
     # the configuration, not a statistic, so the exit code says so.
     broken = stats.broken_count(result.summary)
@@ -114,6 +118,76 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
               f"above)", file=sys.stderr)
         return 1
     return 0
+
+
+def _run_held(configs: Sequence[Configuration], seed_span: range, directory: Path, *,
+              resume: bool, workers: int | None, dask: str | None, radius: float,
+              quiet: bool, allow_version_mix: bool,
+              worker_timeout: float) -> CampaignResult | None:
+    """The campaign, DIR held; None when interrupted (what finished is on disk, said)."""
+    manifest_existed = (directory / MANIFEST).is_file()
+    try:
+        # Refusals (a non-empty DIR, another campaign's) come now, before Dask is reached; the
+        # run below then reopens the directory this call has just made or checked.
+        prepare_directory(directory, configs, resume=resume,
+                          allow_version_mix=allow_version_mix)
+        progress = None if quiet else Progress()
+        with open_executor(workers=workers, dask=dask,
+                           worker_timeout=worker_timeout) as executor:
+            return run_campaign(configs, seed_span, directory=directory, executor=executor,
+                                resume=True, radius=radius, progress=progress,
+                                allow_version_mix=allow_version_mix, held=True)
+    except KeyboardInterrupt as interrupt:
+        written = getattr(interrupt, "written", None)
+        done = "" if written is None else f"{written} episode(s) this run wrote are "
+        print(f"{PROG}: interrupted; {done or 'the finished episodes are '}in {directory}: "
+              f"the same command with --resume runs the rest", file=sys.stderr)
+        return None
+    except ValueError:
+        if not manifest_existed and not any((directory / RESULTS).glob("part-*")):
+            remove_empty(directory)  # e.g. an unreachable scheduler: leave nothing behind
+        raise
+
+
+def warnings(summary: dict) -> list[str]:
+    """The summary's notes a reader must not miss: rows that a fresh controller does not
+    reproduce, and rows of more than one code version."""
+    lines = []
+    for found in summary.get("not_reproduced", ()):
+        seeds = found["seeds"]
+        shown = ", ".join(map(str, seeds[:5])) + (" ..." if len(seeds) > 5 else "")
+        lines.append(f"WARNING: {found['config']}: {len(seeds)} of {found['checked']} rows "
+                     f"re-run on a fresh controller did not reproduce (seeds {shown}): the "
+                     f"controller keeps state across reset or draws unseeded random numbers, "
+                     f"so its rows and replay commands disagree")
+    versions = summary.get("code_versions", ())
+    if len(versions) > 1:
+        lines.append(f"WARNING: the rows were written by {len(versions)} code versions "
+                     f"({', '.join(versions)}; column code_version)")
+    return lines
+
+
+def _own_files_refused(json_path: str, directory: Path, *, record: bool) -> None:
+    """--json must not name a file the campaign writes itself (the next resume would read a
+    summary as its manifest, or a reader a JSON file as a part)."""
+    target = Path(os.path.realpath(json_path))
+    home = Path(os.path.realpath(directory))
+    own = [home / MANIFEST, home / SUMMARY, home / LOCK] + ([home / RECORDING] if record else [])
+    if target in own or target == home or home / RESULTS in target.parents \
+            or target == home / RESULTS:
+        raise UsageError(f"--json {json_path} is one of the campaign's own files in {directory} "
+                         f"(its manifest, summary, lock, recording or results); give another "
+                         f"path")
+
+
+def _workers_note(workers: int | None, dask: str | None) -> None:
+    """More worker processes than cores is allowed (a test of the scheduling), but the
+    episodes then share cores: wall and solve times are inflated, rows are not."""
+    cores = os.cpu_count() or 1
+    if workers is not None and workers > cores and (dask is None or dask == "local"):
+        print(f"{PROG}: note: --workers {workers} on {cores} cores: the workers share them, so "
+              f"the wall and solve times in the rows are inflated (the rows are the same)",
+              file=sys.stderr)
 
 
 def _prepare_all(configs: Sequence[Configuration]) -> None:
@@ -137,6 +211,8 @@ def _write_outputs(result: CampaignResult, directory: Path, *, record: bool, png
     if json_path:
         write_text(json_path, summary_json)
     print(text)
+    for line in warnings(result.summary):
+        print(line)
     written = [directory / SUMMARY, directory / RESULTS]
     if record:
         from harness.campaign.recording import write_campaign_recording

@@ -11,9 +11,11 @@ import multiprocessing
 import os
 from collections.abc import Callable, Iterator
 
+from harness.campaign.workers import worker_started
 from harness.errors import ParameterError, one_line
 
 DASK_CONNECT_TIMEOUT = "10s"
+WORKER_TIMEOUT = 120.0  # s a Dask scheduler may have no workers before a campaign gives up
 
 
 def start_method() -> str:
@@ -46,9 +48,16 @@ class CampaignExecutor:
     """
 
     def __init__(self, executor: cf.Executor, workers: int, description: str,
-                 restart: Callable[[], cf.Executor] | None = None):
+                 restart: Callable[[], cf.Executor] | None = None,
+                 live_workers: Callable[[], int] | None = None,
+                 worker_timeout: float = WORKER_TIMEOUT):
         self.executor, self.workers, self.description = executor, workers, description
         self._restart = restart
+        self.abandoned = False
+        # A cluster's workers come and go: how many are there now (None: a pool's are ours),
+        # and how long the scheduler waits with none before it gives up.
+        self.live_workers = live_workers
+        self.worker_timeout = worker_timeout
 
     def submit(self, fn, *args) -> cf.Future:
         return self.executor.submit(fn, *args)
@@ -61,35 +70,61 @@ class CampaignExecutor:
             self.executor = self._restart()
 
 
-def check_workers(workers: int | None) -> None:
-    """Raises ParameterError: `workers` given and below 1."""
+    def abandon(self) -> None:
+        """Stop now (an interrupted campaign): cancel what waits and kill the pool's worker
+        processes in the middle of their chunks; nothing is waited for."""
+        self.abandoned = True
+        # The pool's own processes (a private attribute, read before shutdown clears it).
+        processes = list((getattr(self.executor, "_processes", None) or {}).values())
+        for process in processes:
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                process.kill()
+        self.executor.shutdown(wait=False, cancel_futures=True)
+
+
+def check_workers(workers: int | None, dask: str | None = None) -> None:
+    """Raises ParameterError: `workers` given and below 1, or given with a scheduler's
+    address (whose workers are the cluster's)."""
     if workers is not None and workers < 1:
         raise ParameterError(f"`workers` must be >= 1, got {workers}")
+    if dask is not None and dask != "local" and workers is not None:
+        raise ParameterError(f"`workers` {workers}: the workers of `dask` {dask} are the "
+                             f"cluster's (started with dask worker); leave `workers` out")
 
 
 @contextlib.contextmanager
-def open_executor(*, workers: int | None = None,
-                  dask: str | None = None) -> Iterator[CampaignExecutor]:
+def open_executor(*, workers: int | None = None, dask: str | None = None,
+                  worker_timeout: float = WORKER_TIMEOUT) -> Iterator[CampaignExecutor]:
     """A process pool of `workers` (default: the cores), or Dask: "local" starts a LocalCluster
     of `workers` single-threaded worker processes, "tcp://HOST:PORT" connects to a scheduler.
 
+    Args:
+      worker_timeout: s a Dask scheduler may have no workers (none yet, or all died) before
+        the campaign gives up; it says it is waiting meanwhile.
+
     Raises:
-      ParameterError: workers < 1, Dask not installed, or the scheduler cannot be reached.
+      ParameterError: workers < 1, `workers` with a scheduler's address (its workers are the
+        cluster's), Dask not installed, or the scheduler cannot be reached.
     """
-    check_workers(workers)
+    check_workers(workers, dask)
+    if not (isinstance(worker_timeout, (int, float)) and worker_timeout > 0):
+        raise ParameterError(f"`worker_timeout` must be a number of seconds > 0, got "
+                             f"{worker_timeout!r}")
     if dask is None:
         count = workers or os.cpu_count() or 1
         context = preloaded_context()
 
         def pool() -> cf.Executor:
-            return cf.ProcessPoolExecutor(max_workers=count, mp_context=context)
+            return cf.ProcessPoolExecutor(max_workers=count, mp_context=context,
+                                          initializer=worker_started,
+                                          initargs=(os.getpid(),))
 
         executor = CampaignExecutor(pool(), count, f"{count} worker process"
                                     f"{'es' if count > 1 else ''}", restart=pool)
         try:
             yield executor
         finally:
-            executor.executor.shutdown(wait=True, cancel_futures=True)
+            executor.executor.shutdown(wait=not executor.abandoned, cancel_futures=True)
         return
     try:
         import distributed
@@ -105,9 +140,11 @@ def open_executor(*, workers: int | None = None,
             stack.enter_context(dask_config.config.set(
                 {"distributed.worker.multiprocessing-method": preloaded_context()
                  .get_start_method()}))
+            # Free ports for the scheduler and its HTTP server, not 8786 and 8787: when another
+            # cluster holds those, Dask's "already in use" warning is not ours to print.
             cluster = stack.enter_context(distributed.LocalCluster(
                 n_workers=count, threads_per_worker=1, processes=True,
-                dashboard_address=None))
+                dashboard_address=":0", scheduler_port=0))
             client = stack.enter_context(distributed.Client(cluster))
             description = f"Dask LocalCluster of {count} worker processes"
         else:
@@ -121,5 +158,7 @@ def open_executor(*, workers: int | None = None,
                         for w in client.scheduler_info()["workers"].values()) or 1
             description = f"Dask at {dask} ({count} worker threads)"
         # pure=False: a chunk re-run after a worker died must run again, not be deduplicated.
-        yield CampaignExecutor(client.get_executor(pure=False), count, description)
+        yield CampaignExecutor(client.get_executor(pure=False), count, description,
+                               live_workers=lambda: len(client.nthreads()),
+                               worker_timeout=worker_timeout)
 

@@ -178,6 +178,13 @@ def _add_validate(check_suite) -> None:
     check_suite.add_argument("--out", metavar="DIR", help="keep the campaigns here (resumed "
                              "when run again); default: a temporary directory")
     check_suite.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    check_suite.add_argument("--fixed", action="store_true", help="every check on its seeds "
+                             "with fixed-n 95 %% intervals (default: sequential, each check "
+                             "stopped as soon as its confidence sequence decides it)")
+    check_suite.add_argument("--max-seeds", type=int, metavar="N", help="every sequential "
+                             "check's ceiling (default: its max_seeds, or 4 x its seeds)")
+    check_suite.add_argument("--round", dest="round_size", type=int, metavar="N",
+                             help="episodes per configuration per round (default 10)")
 
 
 def _add_check_model(check) -> None:
@@ -207,7 +214,9 @@ def _cmd_campaign(args) -> int:
 def _cmd_validate(args) -> int:
     return validate_command(suite=args.suite, controller=args.controller, seeds=args.seeds,
                             workers=args.workers, dask=args.dask, junit=args.junit,
-                            json_path=args.json, out=args.out, quiet=args.quiet)
+                            json_path=args.json, out=args.out, quiet=args.quiet,
+                            fixed=args.fixed, max_seeds=args.max_seeds,
+                            round_size=args.round_size)
 
 
 COMMANDS = {"list": command_list, "show": command_show, "run": command_run,

@@ -22,7 +22,8 @@ FLAGS = {"seeds": "--seeds", "workers": "--workers", "dask": "--dask", "director
 
 def command(*, suite: str | None, controller: str | None, seeds: int | None,
             workers: int | None, dask: str | None, junit: str | None, json_path: str | None,
-            out: str | None, quiet: bool) -> int:
+            out: str | None, quiet: bool, fixed: bool = False, max_seeds: int | None = None,
+            round_size: int | None = None) -> int:
     """`python -m harness validate`: 0 when nothing FAILs, 1 when something does.
 
     Bad input (a malformed suite, an unwritable output, a controller that cannot be loaded)
@@ -32,6 +33,9 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
     under_test = controller or DEFAULT_CONTROLLER
     if seeds is not None and count_problem(seeds) is not None:
         raise ValueError(f"--seeds {count_problem(seeds)}")
+    for flag, value in (("--max-seeds", max_seeds), ("--round", round_size)):
+        if value is not None and count_problem(value) is not None:
+            raise ValueError(f"{flag} {count_problem(value)}")
     for check in loaded.checks:  # the controller under test must resolve in every check
         try:
             for name in controllers_of(check, under_test):
@@ -47,7 +51,8 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
             check_writable(path)
     with flags_named(FLAGS):
         report = validate(loaded, controller=under_test, seeds=seeds, workers=workers,
-                          dask=dask, directory=out, progress=None if quiet else Progress())
+                          dask=dask, directory=out, progress=None if quiet else Progress(),
+                          fixed=fixed, max_seeds=max_seeds, round_size=round_size)
     print(table_text(report))
     if json_path is not None:
         write_text(json_path, json_report(report))

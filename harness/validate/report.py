@@ -13,13 +13,17 @@ from harness.validate.verdicts import FAIL, INCONCLUSIVE, PASS, Verdict
 
 @dataclass(frozen=True)
 class Report:
-    """Attributes: suite, controller (under test), verdicts, elapsed_s, episodes."""
+    """Attributes: suite, controller (under test), verdicts, elapsed_s, episodes (run by this
+    call), fixed (fixed-n verdicts, --fixed), fixed_episodes (what --fixed runs: each
+    configuration on the most seeds any check asks of it)."""
 
     suite: Suite
     controller: str
     verdicts: tuple[Verdict, ...]
     elapsed_s: float
     episodes: int
+    fixed: bool = True
+    fixed_episodes: int | None = None
 
     def counts(self) -> dict[str, int]:
         return {v: sum(1 for x in self.verdicts if x.verdict == v)
@@ -32,12 +36,18 @@ class Report:
     def to_dict(self) -> dict:
         return {"suite": str(self.suite.path), "controller": self.controller,
                 "counts": self.counts(), "episodes": self.episodes,
-                "elapsed_s": self.elapsed_s, "checks": [v.to_dict() for v in self.verdicts]}
+                "mode": "fixed" if self.fixed else "sequential",
+                "fixed_episodes": self.fixed_episodes, "elapsed_s": self.elapsed_s,
+                "checks": [v.to_dict() for v in self.verdicts]}
 
 
 def table_text(report: Report) -> str:
     """The verdict table as printed."""
-    header = ("check", "statistic [95 % CI]", "threshold", "seeds", "verdict")
+    if report.fixed:
+        header = ("check", "statistic [95 % CI]", "threshold", "seeds", "verdict")
+    else:
+        header = ("check", "statistic [95 % CS]", "threshold", "episodes", "stopped",
+                  "verdict")
     rows = []
     for v in report.verdicts:
         check = v.check
@@ -49,8 +59,9 @@ def table_text(report: Report) -> str:
             statistic = f"{check.statistic} {v.value:.4g} (no interval)"
         else:
             statistic = f"{check.statistic} {v.value:.3g} [{v.ci[0]:.3g}, {v.ci[1]:.3g}]"
+        stopped = () if report.fixed else (v.stopped,)
         rows.append((check.name, statistic, f"{check.comparator} {check.threshold:g}",
-                     str(v.n), v.verdict))
+                     str(v.n), *stopped, v.verdict))
     lines = [text_table([header, *rows], numbers_right=False)]
     for v in report.verdicts:
         if v.verdict != PASS:
@@ -58,9 +69,11 @@ def table_text(report: Report) -> str:
             for worst in v.worst:
                 lines.append(f"    seed {worst['seed']} ({worst['why']}): {worst['command']}")
     counts = report.counts()
+    against = ("" if report.fixed or report.fixed_episodes is None
+               else f" of the {report.fixed_episodes} --fixed runs")
     lines.append(f"{report.controller}: {counts[PASS]} passed, {counts[FAIL]} failed, "
-                 f"{counts[INCONCLUSIVE]} inconclusive ({report.episodes} episodes run, "
-                 f"{report.elapsed_s:.0f} s)")
+                 f"{counts[INCONCLUSIVE]} inconclusive ({report.episodes} episodes run"
+                 f"{against}, {report.elapsed_s:.0f} s)")
     return "\n".join(lines)
 
 
@@ -90,6 +103,14 @@ def junit_xml(report: Report) -> str:
                                                      "type": "FAIL"}).text = details
         elif v.verdict == INCONCLUSIVE:
             ElementTree.SubElement(case, "skipped", {"message": v.reason})
+        own = ElementTree.SubElement(case, "properties")
+        for key in ("episodes", "stopped", "decided_at", "max_seeds", "interval"):
+            value = v.to_dict()[key]
+            ElementTree.SubElement(own, "property", {"name": key, "value": "" if value is None
+                                                     else str(value)})
+        if v.ci is not None:
+            ElementTree.SubElement(own, "property", {
+                "name": f"95 % {v.interval}", "value": f"[{v.ci[0]:.6g}, {v.ci[1]:.6g}]"})
         ElementTree.SubElement(case, "system-out").text = details
     ElementTree.indent(suite)
     return ElementTree.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"

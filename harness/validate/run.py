@@ -1,4 +1,6 @@
-"""Running a suite: each configuration's campaign once, then every check judged."""
+"""Running a suite: sequential rounds by default (harness.validate.rounds), or under `fixed`
+each configuration's campaign once on the most seeds any check asks of it, then every check
+judged on its fixed-n interval."""
 
 from __future__ import annotations
 
@@ -10,31 +12,69 @@ import pyarrow as pa
 from harness.campaign import Configuration, open_executor, run_campaign
 from harness.seeds import seed_range
 from harness.validate.report import Report
-from harness.validate.suite import DEFAULT_CONTROLLER, Suite, configuration_of, controllers_of
+from harness.validate.suite import (
+    DEFAULT_CONTROLLER,
+    Check,
+    Suite,
+    configuration_of,
+    controllers_of,
+)
 from harness.validate.verdicts import judge
+
+
+def plan(suite: Suite, controller: str
+         ) -> list[tuple[Check, Configuration, Configuration | None]]:
+    """(check, its configuration, the paired one or None) for every check. Checks on the same
+    scenario, overrides, plant and controller share one configuration, whose rows carry every
+    requirement any of them judges."""
+    base = []
+    wanted: dict[str, dict[str, str]] = {}
+    for check in suite.checks:
+        names = controllers_of(check, controller)
+        configs = [configuration_of(check, name, ()) for name in names]
+        for configuration in configs:
+            needs = wanted.setdefault(configuration.config_hash, {})
+            if check.requirement is not None:
+                needs[check.requirement] = check.formula
+        base.append((check, configs))
+    out = []
+    for check, configs in base:
+        names = controllers_of(check, controller)
+        resolved = [configuration_of(check, name,
+                                     tuple(sorted(wanted[c.config_hash].items())))
+                    for name, c in zip(names, configs, strict=True)]
+        out.append((check, resolved[0], resolved[1] if len(resolved) > 1 else None))
+    return out
 
 
 def validate(suite: Suite, *, controller: str = DEFAULT_CONTROLLER, seeds: int | None = None,
              workers: int | None = None, dask: str | None = None,
-             directory: str | Path | None = None, progress=None) -> Report:
-    """Run every check's campaign (each configuration once, on the most seeds any check asks
-    of it) and judge the checks.
+             directory: str | Path | None = None, progress=None, fixed: bool = False,
+             max_seeds: int | None = None, round_size: int | None = None) -> Report:
+    """Run the suite's campaigns and judge its checks.
 
     Args:
       controller: the controller under test (a built-in name or MODULE:FACTORY).
       seeds: every check's seed count instead of the suite's (a single-seed check stays one).
-      directory: where the campaigns are kept (one per seed count); None: a temporary one.
+      directory: where the campaigns are kept; None: a temporary one.
+      fixed: every check on its `seeds` with fixed-n intervals (as before sequential
+        verdicts); else rounds of `round_size` episodes, each check stopped when decided.
+      max_seeds: every sequential check's ceiling instead of its own (default 4 x seeds).
     """
+    if not fixed:
+        from harness.validate.rounds import validate_sequential
+
+        return validate_sequential(suite, plan(suite, controller), controller=controller,
+                                   seeds=seeds, workers=workers, dask=dask,
+                                   directory=directory, progress=progress,
+                                   max_seeds=max_seeds, round_size=round_size)
     started = time.perf_counter()
-    plan = []  # (check, its configuration, the paired one or None, seeds)
-    for check in suite.checks:
+    checks = []  # (check, its configuration, the paired one or None, seeds)
+    for check, own, other in plan(suite, controller):
         n = check.seeds if seeds is None or check.seeds == 1 else seeds
-        names = controllers_of(check, controller)
-        own = configuration_of(check, names[0])
-        other = configuration_of(check, names[1]) if check.statistic == "paired" else None
-        plan.append((check, own, other, seed_range(suite.first_seed, n)))
+        checks.append((check, own, other, seed_range(suite.first_seed, n)))
     needed: dict[str, tuple[Configuration, int]] = {}
-    for _, own, other, span in plan:
+    for _, own, other, span in checks:
         for configuration in (own, other):
             if configuration is not None:
                 before = needed.get(configuration.config_hash, (configuration, 0))[1]
@@ -52,6 +92,7 @@ def validate(suite: Suite, *, controller: str = DEFAULT_CONTROLLER, seeds: int |
             tables.append(result.rows)
             episodes += result.episodes_run
     table = pa.concat_tables(tables, promote_options="permissive")
-    verdicts = tuple(judge(check, table, own, span, other) for check, own, other, span in plan)
+    verdicts = tuple(judge(check, table, own, span, other) for check, own, other, span in checks)
     return Report(suite=suite, controller=controller, verdicts=verdicts,
-                  elapsed_s=time.perf_counter() - started, episodes=episodes)
+                  elapsed_s=time.perf_counter() - started, episodes=episodes, fixed=True,
+                  fixed_episodes=episodes)

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from harness import scenarios
-from harness.campaign import Configuration, configurations
+from harness.campaign import Configuration, config_hash, configurations, resolve
 from harness.errors import SuiteError
 from harness.seeds import count_problem, seed_problem
 
@@ -31,6 +31,7 @@ METRICS = (
     "act_ms_max", "model_residual_max", "model_residual_rms", "wait_steps_median",
     "wait_steps_max", "steps", "physics_steps",
 )
+REQUIREMENT = "requirement:"  # metric = "requirement:NAME": that requirement's robustness
 
 
 @dataclass(frozen=True)
@@ -43,8 +44,10 @@ class Check:
       overrides: `KEY=VALUE` assignments, as scenarios.with_overrides takes them.
       controller: UNDER_TEST (the controller being validated) or a fixed
         controller name or MODULE:FACTORY (e.g. "open-loop" for the report's reference plan).
-      metric: a column of the campaign rows (METRICS).
-      statistic: one of STATISTICS. "rate" is the share of episodes with metric <= radius;
+      metric: a column of the campaign rows (METRICS), or "requirement:NAME": the robustness
+        of a suite's [[requirement]] or a shipped one (harness.requirements.shipped).
+      statistic: one of STATISTICS. "rate" is the share of episodes with metric <= radius
+        (of a requirement: the share satisfied, robustness >= 0);
         "paired" is the median over seeds of (this controller's metric - `against`'s).
       comparator, threshold: the claim is `statistic comparator threshold`.
       seeds: episodes (seeds first_seed .. first_seed + seeds - 1).
@@ -52,6 +55,9 @@ class Check:
       against: for "paired": the other controller, on the same scenario and seeds.
       hard: FAIL on any single episode beyond the threshold ("max" is always hard).
       sim: the plant, "mujoco" or "analytic".
+      bounds: [lo, hi] the metric always lies in; a "mean" is sequential only with them.
+      max_seeds: the sequential ceiling (None: 4 x seeds).
+      formula: for a requirement metric, its STL formula (resolved when the suite is loaded).
     """
 
     name: str
@@ -67,23 +73,45 @@ class Check:
     against: str | None = None
     hard: bool = False
     sim: str = "mujoco"
+    bounds: tuple[float, float] | None = None
+    max_seeds: int | None = None
+    formula: str | None = None
 
     @property
     def is_hard(self) -> bool:
         return self.hard or self.statistic == "max"
 
+    @property
+    def requirement(self) -> str | None:
+        """NAME of a `requirement:NAME` metric, else None."""
+        return self.metric[len(REQUIREMENT):] if self.metric.startswith(REQUIREMENT) else None
+
+    @property
+    def ceiling(self) -> int:
+        return 4 * self.seeds if self.max_seeds is None else self.max_seeds
+
+
+@dataclass(frozen=True)
+class Requirement:
+    """A suite's [[requirement]]: a named STL formula (harness.requirements)."""
+
+    name: str
+    formula: str
+    description: str = ""
+
 
 @dataclass(frozen=True)
 class Suite:
-    """Attributes: name (the file's stem), path, checks, first_seed."""
+    """Attributes: name (the file's stem), path, checks, first_seed, requirements."""
 
     name: str
     path: Path
     checks: tuple[Check, ...]
     first_seed: int = 0
+    requirements: tuple[Requirement, ...] = ()
 
 
-_FIELDS = {f.name for f in dataclasses.fields(Check)}
+_FIELDS = {f.name for f in dataclasses.fields(Check)} - {"formula"}
 _REQUIRED = ("name", "scenario", "metric", "statistic", "comparator", "threshold", "seeds")
 
 
@@ -104,10 +132,11 @@ def load_suite(path: str | Path | None = None) -> Suite:
     except tomllib.TOMLDecodeError as error:
         raise SuiteError(f"suite {path}: not valid TOML: {error}") from None
     defaults = data.get("defaults", {})
-    unknown = set(data) - {"defaults", "check"}
+    unknown = set(data) - {"defaults", "check", "requirement"}
     if unknown:
         raise SuiteError(f"suite {path}: unknown table(s) {', '.join(sorted(unknown))}; a "
-                         f"suite has [defaults] and [[check]]")
+                         f"suite has [defaults], [[requirement]] and [[check]]")
+    requirements = _requirements(path, data.get("requirement", []))
     if not isinstance(defaults, dict) or set(defaults) - (_FIELDS | {"first_seed"}):
         raise SuiteError(f"suite {path}: [defaults] may set {', '.join(sorted(_FIELDS))}, "
                          f"first_seed")
@@ -121,15 +150,121 @@ def load_suite(path: str | Path | None = None) -> Suite:
     checks, names = [], set()
     for index, entry in enumerate(raw):
         label = f"suite {path}: check {entry.get('name', f'#{index + 1}')!r}"
-        check = _check(label, {**defaults, **entry})
+        check = _check(label, {**defaults, **entry}, requirements)
         if check.name in names:
             raise SuiteError(f"{label}: the name is used twice")
         names.add(check.name)
         checks.append(check)
-    return Suite(name=path.stem, path=path, checks=tuple(checks), first_seed=first_seed)
+    _check_unused(path, requirements, checks)
+    return Suite(name=path.stem, path=path, checks=tuple(checks), first_seed=first_seed,
+                 requirements=tuple(requirements.values()))
 
 
-def _check(label: str, entry: dict[str, Any]) -> Check:
+def _requirements(path: Path, raw: Any) -> dict[str, Requirement]:
+    """The [[requirement]] tables: name, formula, optional description; formulas are compiled
+    against each check's episode where a check uses them (_check), the unused ones here."""
+    from harness.requirements import NAME
+
+    if not isinstance(raw, list):
+        raise SuiteError(f"suite {path}: requirement: expected [[requirement]] tables")
+    out: dict[str, Requirement] = {}
+    for index, entry in enumerate(raw):
+        name = entry.get("name") if isinstance(entry, dict) else None
+        label = f"suite {path}: requirement {name if name else f'#{index + 1}'!r}"
+        if not isinstance(entry, dict):
+            raise SuiteError(f"{label}: expected a table with name, formula, description")
+        unknown = set(entry) - {"name", "formula", "description"}
+        if unknown:
+            raise SuiteError(f"{label}: unknown field {sorted(unknown)[0]!r}; fields: "
+                             f"description, formula, name")
+        if not isinstance(name, str) or not NAME.match(name):
+            raise SuiteError(f"{label}: field 'name': letters, digits and _ (not starting with "
+                             f"a digit), got {name!r}")
+        if name in out:
+            raise SuiteError(f"{label}: field 'name': the name is used twice")
+        formula = entry.get("formula")
+        if not isinstance(formula, str) or not formula.strip():
+            raise SuiteError(f"{label}: field 'formula': expected an STL formula, got "
+                             f"{formula!r}")
+        description = entry.get("description", "")
+        if not isinstance(description, str):
+            raise SuiteError(f"{label}: field 'description': expected text")
+        out[name] = Requirement(name, formula.strip(), description)
+    return out
+
+
+def _formula_problem(name: str, formula: str, scenario: str, sim: str,
+                     overrides=()) -> str | None:
+    """Why the formula cannot be monitored on this scenario's episodes, or None (bad overrides
+    are the check's problem, reported where its configuration is resolved)."""
+    try:
+        resolved = resolve(scenario, list(overrides), sim=sim)
+    except ValueError:
+        return None
+    try:
+        scenarios.with_requirements(resolved, [f"{name}={formula}"])
+    except ValueError as error:
+        return str(error).removeprefix(f"requirement {name!r}: ")
+    return None
+
+
+def _check_unused(path: Path, requirements: dict[str, Requirement], checks) -> None:
+    used = {c.requirement for c in checks}
+    for requirement in requirements.values():
+        if requirement.name not in used:
+            problem = _formula_problem(requirement.name, requirement.formula, "mpc-wind",
+                                       "analytic")
+            if problem is not None:
+                raise SuiteError(f"suite {path}: requirement {requirement.name!r}: field "
+                                 f"'formula': {problem}")
+
+
+def _requirement_formula(label: str, entry: dict[str, Any],
+                         requirements: dict[str, Requirement]) -> str:
+    """The formula of a check's `requirement:NAME` metric: the suite's, else a shipped one."""
+    from harness.requirements import shipped
+
+    name = entry["metric"][len(REQUIREMENT):]
+    sim = entry.get("sim", "mujoco")
+    if name in requirements:
+        formula = requirements[name].formula
+        overrides = entry.get("overrides", [])
+        problem = _formula_problem(name, formula, entry["scenario"], sim,
+                                   overrides if isinstance(overrides, list) else ())
+        if problem is not None:
+            raise SuiteError(f"{label.partition(': check')[0]}: requirement {name!r}: field "
+                             f"'formula': {problem} (on scenario {entry['scenario']!r}, as "
+                             f"check {entry['name']!r} runs it)")
+        return formula
+    known = shipped(scenarios.get(entry["scenario"]))
+    if name not in known:
+        raise SuiteError(f"{label}: field 'metric': unknown requirement {name!r}; known: "
+                         f"{', '.join([*requirements, *known])} (a suite's [[requirement]] "
+                         f"or a shipped one)")
+    return known[name]
+
+
+def _sequential_fields(label: str, entry: dict[str, Any]) -> dict[str, Any]:
+    """bounds and max_seeds, checked."""
+    out: dict[str, Any] = {}
+    bounds = entry.get("bounds")
+    if bounds is not None:
+        if not (isinstance(bounds, list) and len(bounds) == 2
+                and all(isinstance(b, (int, float)) and not isinstance(b, bool)
+                        and math.isfinite(b) for b in bounds) and bounds[0] < bounds[1]):
+            raise SuiteError(f"{label}: field 'bounds': expected [lo, hi] with lo < hi, got "
+                             f"{bounds!r}")
+        out["bounds"] = (float(bounds[0]), float(bounds[1]))
+    max_seeds = entry.get("max_seeds")
+    if max_seeds is not None:
+        if count_problem(max_seeds) is not None:
+            raise SuiteError(f"{label}: field 'max_seeds': expected an integer >= 1, got "
+                             f"{max_seeds!r}")
+        out["max_seeds"] = max_seeds
+    return out
+
+
+def _check(label: str, entry: dict[str, Any], requirements: dict[str, Requirement]) -> Check:
     unknown = set(entry) - _FIELDS
     if unknown:
         raise SuiteError(f"{label}: unknown field {sorted(unknown)[0]!r}; fields: "
@@ -140,9 +275,10 @@ def _check(label: str, entry: dict[str, Any]) -> Check:
     if entry["scenario"] not in scenarios.names():
         raise SuiteError(f"{label}: field 'scenario': unknown scenario {entry['scenario']!r}; "
                          f"known: {', '.join(scenarios.names())}")
-    if entry["metric"] not in METRICS:
+    if not isinstance(entry["metric"], str) or (entry["metric"] not in METRICS
+                                                and not entry["metric"].startswith(REQUIREMENT)):
         raise SuiteError(f"{label}: field 'metric': unknown metric {entry['metric']!r}; "
-                         f"known: {', '.join(METRICS)}")
+                         f"known: {', '.join(METRICS)}, requirement:NAME")
     if entry["statistic"] not in STATISTICS:
         raise SuiteError(f"{label}: field 'statistic': {entry['statistic']!r} is not one of "
                          f"{', '.join(STATISTICS)}")
@@ -160,7 +296,9 @@ def _check(label: str, entry: dict[str, Any]) -> Check:
     if not str(entry["name"]).strip():
         raise SuiteError(f"{label}: field 'name': a check needs a name (what it claims)")
     radius = entry.get("radius")
-    if entry["statistic"] == "rate" and (isinstance(radius, bool)
+    is_requirement = entry["metric"].startswith(REQUIREMENT)
+    formula = _requirement_formula(label, entry, requirements) if is_requirement else None
+    if entry["statistic"] == "rate" and not is_requirement and (isinstance(radius, bool)
                                          or not isinstance(radius, (int, float))
                                          or not math.isfinite(radius) or radius <= 0):
         raise SuiteError(f"{label}: field 'radius': statistic 'rate' needs a radius in m > 0, "
@@ -187,7 +325,8 @@ def _check(label: str, entry: dict[str, Any]) -> Check:
                   threshold=float(threshold), seeds=seeds, overrides=tuple(overrides),
                   controller=str(entry.get("controller", UNDER_TEST)),
                   radius=None if entry.get("radius") is None else float(entry["radius"]),
-                  against=entry.get("against"), hard=bool(entry.get("hard", False)), sim=sim)
+                  against=entry.get("against"), hard=bool(entry.get("hard", False)), sim=sim,
+                  formula=formula, **_sequential_fields(label, entry))
     try:  # the overrides and controllers must resolve now, before any episode runs
         for controller in controllers_of(check, DEFAULT_CONTROLLER):
             configuration_of(check, controller)
@@ -208,7 +347,19 @@ def controllers_of(check: Check, under_test: str) -> list[str]:
     return [own]
 
 
-def configuration_of(check: Check, controller: str) -> Configuration:
+def configuration_of(check: Check, controller: str,
+                     requirements: tuple[tuple[str, str], ...] | None = None) -> Configuration:
+    """The check's configuration with the requirements its rows must carry (default: its own
+    requirement, if it judges one); validate gives every check on the same configuration the
+    union of theirs, so they share episodes."""
     (configuration,) = configurations([check.scenario], overrides=check.overrides,
                                       sim=check.sim, controller=controller)
-    return configuration
+    if requirements is None:
+        requirements = ((check.requirement, check.formula),) if check.requirement else ()
+    if not requirements:
+        return configuration
+    scenario = scenarios.with_requirements(configuration.scenario,
+                                           [f"{name}={formula}" for name, formula in
+                                            requirements])
+    return dataclasses.replace(configuration, scenario=scenario,
+                               config_hash=config_hash(scenario))

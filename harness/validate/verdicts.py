@@ -40,6 +40,11 @@ class Verdict:
       worst: the seeds that broke it or came closest: {seed, value, why, command}.
       seeds_hint: for INCONCLUSIVE, about how many seeds would likely decide it (None when
         more seeds would not: the statistic sits on the threshold).
+      stopped: why it stopped: "decided" or "ceiling" (sequential), "seeds" (hard checks, a
+        mean without bounds, and every check under --fixed).
+      decided_at: sequential: the episode count at which the verdict was first reached.
+      max_seeds: sequential: the ceiling.
+      interval: "CI" (fixed-n, harness.stats) or "CS" (an anytime-valid confidence sequence).
     """
 
     check: Check
@@ -51,6 +56,10 @@ class Verdict:
     reason: str
     worst: tuple[dict, ...] = ()
     seeds_hint: int | None = None
+    stopped: str = "seeds"
+    decided_at: int | None = None
+    max_seeds: int | None = None
+    interval: str = "CI"
 
     def to_dict(self) -> dict:
         check = dataclasses.asdict(self.check)
@@ -58,7 +67,9 @@ class Verdict:
         return {**check, "controller": self.controller, "verdict": self.verdict,
                 "value": self.value, "ci": None if self.ci is None else list(self.ci),
                 "n": self.n, "reason": self.reason, "worst": list(self.worst),
-                "seeds_hint": self.seeds_hint}
+                "seeds_hint": self.seeds_hint, "episodes": self.n, "stopped": self.stopped,
+                "decided_at": self.decided_at, "max_seeds": self.max_seeds,
+                "interval": self.interval}
 
 
 def _holds(value: float, comparator: str, threshold: float) -> bool:
@@ -115,10 +126,10 @@ def judge(check: Check, table: pa.Table, configuration: Configuration, seeds: ra
         return Verdict(check, controller, FAIL, None, None, rows.num_rows,
                        f"{len(broken)} episode(s) raised or diverged (first: seed "
                        f"{broken[0][0]}, {broken[0][1]})", worst)
-    values = stats.column(rows, check.metric)
+    values = metric_values(check, rows)
     seed_list = rows.column("seed").to_pylist()
     if check.statistic == "paired":
-        other = stats.column(_rows(table, against, seeds), check.metric)
+        other = metric_values(check, _rows(table, against, seeds))
         values = values - other
     n = int(np.count_nonzero(np.isfinite(values)))
     if n == 0:
@@ -159,6 +170,16 @@ def judge(check: Check, table: pa.Table, configuration: Configuration, seeds: ra
                    hint)
 
 
+def metric_values(check: Check, rows: pa.Table) -> np.ndarray:
+    """The check's metric per row, as floats (null: NaN). A requirement's robustness is the
+    column req_NAME (or, as harness.campaign.flatten_metrics names the run JSON's,
+    requirements_NAME_robustness)."""
+    if check.requirement is None:
+        return stats.column(rows, check.metric)
+    names = (f"req_{check.requirement}", f"requirements_{check.requirement}_robustness")
+    return stats.column(rows, next((n for n in names if n in rows.column_names), names[0]))
+
+
 def _estimate(check: Check, values: np.ndarray) -> stats.Estimate:
     values = values[np.isfinite(values)]
     if check.statistic in ("median", "paired"):
@@ -169,5 +190,7 @@ def _estimate(check: Check, values: np.ndarray) -> stats.Estimate:
         return stats.percentile(values, 99)
     if check.statistic == "mean":
         return stats.bootstrap(values, np.mean)
-    # "rate": the share within the radius, Wilson's interval.
+    # "rate": the share within the radius (a requirement: satisfied), Wilson's interval.
+    if check.requirement is not None:
+        return stats.rate(int(np.count_nonzero(values >= 0)), len(values))
     return stats.rate(int(np.count_nonzero(values <= check.radius)), len(values))

@@ -1,0 +1,121 @@
+"""Sequential validation: every configuration in rounds of episodes, each check re-judged after
+every round and stopped as soon as its confidence sequence decides it (docs/sequential.md).
+
+A round is run_campaign([configuration], seeds first .. first + n_k - 1, resume=True) in the
+configuration's own directory: resume skips the seeds already there, so a round costs only its
+new episodes, a re-run on the same --out costs none, and the process pool and Dask executors
+work unchanged (one executor for the whole suite). A configuration stops when every check that
+uses it (as its own or as `against`) is decided, or at the largest limit among its undecided
+checks (hard checks and unbounded means: their seeds; the rest: their ceiling).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import tempfile
+import time
+from pathlib import Path
+
+import pyarrow as pa
+
+from harness.campaign import Configuration, open_executor, run_campaign
+from harness.seeds import seed_range
+from harness.validate.report import Report
+from harness.validate.stopping import judge_sequential, limit
+from harness.validate.suite import Check, Suite
+
+# Episodes per configuration per round: at least the worker count (2 cores here), and the
+# looks cost the guarantee nothing; 10 is what benchmarks/sequential.py measured.
+ROUND = 10
+
+
+def effective(check: Check, seeds: int | None, max_seeds: int | None) -> tuple[Check, int]:
+    """The check with --seeds applied (a single-seed check stays one), and its ceiling."""
+    import dataclasses
+
+    if seeds is not None and check.seeds != 1:
+        check = dataclasses.replace(check, seeds=seeds)
+    ceiling = max_seeds if max_seeds is not None else check.ceiling
+    return check, max(ceiling, 1)
+
+
+def validate_sequential(suite: Suite, planned, *, controller: str, seeds: int | None,
+                        workers: int | None, dask: str | None, directory, progress,
+                        max_seeds: int | None, round_size: int | None) -> Report:
+    """Rounds until every check is decided or at its ceiling (see the module docstring)."""
+    started = time.perf_counter()
+    step = ROUND if round_size is None else round_size
+    checks = []  # (check, own, other, ceiling)
+    for check, own, other in planned:
+        check, ceiling = effective(check, seeds, max_seeds)
+        checks.append((check, own, other, ceiling))
+    configs: dict[str, Configuration] = {}
+    for _, own, other, _ in checks:
+        for c in (own, other):
+            if c is not None:
+                configs[c.config_hash] = c
+    done = {h: 0 for h in configs}  # seeds run per configuration
+    looks: dict[str, list[int]] = {h: [] for h in configs}  # its count at each round's end
+    verdicts: dict[int, object] = {}
+    tables: dict[str, pa.Table] = {}
+    episodes, first = 0, suite.first_seed
+    with contextlib.ExitStack() as stack:
+        root = Path(directory) if directory is not None else Path(
+            stack.enter_context(tempfile.TemporaryDirectory(prefix="validate-")))
+        executor = stack.enter_context(open_executor(workers=workers, dask=dask))
+        while True:
+            limits = _limits(checks, verdicts)
+            active = [h for h in configs if done[h] < limits.get(h, 0)]
+            if not active:
+                break
+            for h in active:
+                target = min(done[h] + step, limits[h])
+                result = run_campaign([configs[h]], seed_range(first, target),
+                                      directory=root / h, executor=executor, resume=True)
+                tables[h] = result.rows
+                episodes += result.episodes_run
+                done[h] = result.rows.num_rows
+            for h in configs:
+                looks[h].append(done[h])
+            table = pa.concat_tables(list(tables.values()), promote_options="permissive")
+            limits = _limits(checks, verdicts)
+            for index, (check, own, other, ceiling) in enumerate(checks):
+                if index in verdicts:
+                    continue
+                used = [c.config_hash for c in (own, other) if c is not None]
+                final = all(done[h] >= limits[h] for h in used)
+                seen = sorted({min(looks[h][k] for h in used)
+                               for k in range(len(looks[used[0]]))} - {0})
+                verdict = judge_sequential(check, table, own, other, first_seed=first,
+                                           ceiling=ceiling, looks=seen, final=final)
+                if verdict is not None:
+                    verdicts[index] = verdict
+            if progress is not None:
+                progress.write(f"validate: {episodes} episodes, {len(verdicts)} of "
+                               f"{len(checks)} checks decided")
+    return Report(suite=suite, controller=controller,
+                  verdicts=tuple(verdicts[i] for i in range(len(checks))),
+                  elapsed_s=time.perf_counter() - started, episodes=episodes, fixed=False,
+                  fixed_episodes=fixed_episodes(checks))
+
+
+def _limits(checks, verdicts) -> dict[str, int]:
+    """Per configuration: the most episodes an undecided check using it may still need."""
+    out: dict[str, int] = {}
+    for index, (check, own, other, ceiling) in enumerate(checks):
+        if index in verdicts:
+            continue
+        for c in (own, other):
+            if c is not None:
+                out[c.config_hash] = max(out.get(c.config_hash, 0), limit(check, ceiling))
+    return out
+
+
+def fixed_episodes(checks) -> int:
+    """The episodes --fixed would run: each configuration on the most seeds asked of it."""
+    most: dict[str, int] = {}
+    for check, own, other, _ in checks:
+        for c in (own, other):
+            if c is not None:
+                most[c.config_hash] = max(most.get(c.config_hash, 0), check.seeds)
+    return sum(most.values())

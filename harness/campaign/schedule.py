@@ -47,7 +47,7 @@ class CampaignResult:
       configurations: in campaign order.
       seeds: the seeds asked for.
       rows: the requested rows (without the paths), read back from disk.
-      summary: harness.stats.summarize of the rows (JSON-ready).
+      summary: harness.stats.summarize of the rows (JSON-ready); None if not asked for.
       episodes_run: episodes this call ran (the rest were on disk already).
       elapsed_s: wall time of this call.
       worker_deaths: chunks whose worker process died (their seeds were re-run once).
@@ -57,7 +57,7 @@ class CampaignResult:
     configurations: tuple[Configuration, ...]
     seeds: range
     rows: pa.Table
-    summary: dict
+    summary: dict | None
     episodes_run: int
     elapsed_s: float
     worker_deaths: int
@@ -94,7 +94,8 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
                  executor: CampaignExecutor | None = None, workers: int | None = None,
                  resume: bool = False, radius: float = SUCCESS_RADIUS,
                  progress: Progress | None = None, flush_rows: int = FLUSH_ROWS,
-                 flush_seconds: float = FLUSH_SECONDS) -> CampaignResult:
+                 flush_seconds: float = FLUSH_SECONDS, summarize: bool = True
+                 ) -> CampaignResult:
     """Run every configuration on every seed; return the rows and their summary.
 
     Args:
@@ -105,6 +106,8 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
       resume: skip the (config_hash, seed) pairs already in `directory`.
       radius: success radius of the summary, m.
       progress: a Progress, or None for none.
+      summarize: compute the summary (its bootstrap intervals are ~80 % of a resumed call's
+        cost); validate's rounds judge the rows themselves and pass False (summary: None).
     """
     # Here, not at the top: workers fork from a server that preloads this package, and need
     # no scipy (harness.stats) to run episodes.
@@ -117,7 +120,8 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
         with tempfile.TemporaryDirectory(prefix="campaign-") as scratch:
             return run_campaign(configs, seeds, directory=scratch, executor=executor,
                                 workers=workers, radius=radius, progress=progress,
-                                flush_rows=flush_rows, flush_seconds=flush_seconds)
+                                flush_rows=flush_rows, flush_seconds=flush_seconds,
+                                summarize=summarize)
     directory = Path(directory)
     with contextlib.ExitStack() as stack:
         stack.enter_context(exclusive(directory))
@@ -131,7 +135,8 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
     elapsed = time.perf_counter() - started
     rows = requested_rows(directory, configs, seeds)
     summary = stats.summarize(rows, configs, seeds=seeds, radius=radius,
-                              episodes_run=writer.written, elapsed_s=elapsed)
+                              episodes_run=writer.written, elapsed_s=elapsed) \
+        if summarize else None
     return CampaignResult(directory=directory, configurations=configs, seeds=seeds, rows=rows,
                           summary=summary, episodes_run=writer.written, elapsed_s=elapsed,
                           worker_deaths=deaths)

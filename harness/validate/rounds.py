@@ -24,9 +24,11 @@ from harness.validate.report import Report
 from harness.validate.stopping import judge_sequential, limit
 from harness.validate.suite import Check, Suite
 
-# Episodes per configuration per round: at least the worker count (2 cores here), and the
-# looks cost the guarantee nothing; 10 is what benchmarks/sequential.py measured.
-ROUND = 10
+# Episodes per configuration per round: at least the worker count (2 cores here). Looks cost
+# the guarantee nothing (the CS covers at every n); measured on the shipped suite
+# (benchmarks/validate_sequential.py, --round 10 against 5): the weak PD 321 against 271
+# episodes, the MPC 261 against 256, at ~0.03 s of bookkeeping per round and configuration.
+ROUND = 5
 
 
 def effective(check: Check, seeds: int | None, max_seeds: int | None) -> tuple[Check, int]:
@@ -71,7 +73,8 @@ def validate_sequential(suite: Suite, planned, *, controller: str, seeds: int | 
             for h in active:
                 target = min(done[h] + step, limits[h])
                 result = run_campaign([configs[h]], seed_range(first, target),
-                                      directory=root / h, executor=executor, resume=True)
+                                      directory=root / h, executor=executor, resume=True,
+                                      summarize=False)
                 tables[h] = result.rows
                 episodes += result.episodes_run
                 done[h] = result.rows.num_rows

@@ -75,7 +75,8 @@ def judge_sequential(check: Check, table: pa.Table, own: Configuration,
                                 max_seeds=check.seeds, seeds=check.seeds)
         if call.verdict is None and not final:
             return None
-        return _as(fixed, "seeds" if call.verdict is None else "decided", n, ceiling,
+        # PASS is only ever at its seeds: "seeds", as for fixed-n; a FAIL is decided.
+        return _as(fixed, "decided" if call.verdict == FAIL else "seeds", n, ceiling,
                    call.decided_at)
     if check.statistic == "mean" and check.bounds is None:
         if n < check.seeds and not final:

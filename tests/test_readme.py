@@ -112,3 +112,34 @@ def test_the_readme_table_is_what_make_run_prints(tmp_path, monkeypatch, capsys)
         for column, cell in enumerate(cells):
             if (label, column) not in machine_dependent:
                 assert printed[label][column] == cell, (label, column)
+
+
+def readme_validate_table():
+    """The README's `make run` verdict table (the shipped suite on the shipped MPC)."""
+    text = README.read_text()
+    block = re.search(r"```\n(check .*?\nmpc: .*?)\n```", text, re.S).group(1)
+    return block.splitlines()
+
+
+@pytest.mark.slow
+def test_the_readme_verdict_table_is_what_validate_prints(tmp_path, monkeypatch, capsys):
+    """`make run`'s validate (sequential, the shipped suite, the shipped MPC) cell by cell, but
+    for wall time: the timing check's statistic and the episodes it took (a p90 of solve times
+    under load), and the seconds of the totals line. The episodes run are deterministic (every
+    other verdict is a function of seeded episodes), so the totals' count is held too."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["validate", "--quiet"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    expected = readme_validate_table()
+    assert len(printed) == len(expected)
+    timing = "the controller fits the control period with margin"
+    for got, want in zip(printed[2:-1], expected[2:-1], strict=True):
+        got_cells, want_cells = re.split(r"\s{2,}", got.strip()), re.split(r"\s{2,}",
+                                                                          want.strip())
+        if got_cells[0] == timing:
+            assert got_cells[2:3] + got_cells[4:] == want_cells[2:3] + want_cells[4:]
+        else:
+            assert got_cells == want_cells
+    assert printed[-1].split(", ")[:-1] == expected[-1].split(", ")[:-1]
+    assert printed[-1].rsplit("(", 1)[1].split(",")[0] == expected[-1].rsplit("(", 1)[1].split(
+        ",")[0]

@@ -239,9 +239,10 @@ def test_a_malformed_suite_is_one_line_naming_the_check_and_field_and_exit_2(
 
 @pytest.mark.slow
 def test_the_shipped_mpc_passes_the_default_suite(capsys):
-    """Every check of the shipped suite on 20 seeds (the suite's own use 30-100): the shipped
-    thresholds sit ~3 interval half-widths from the MPC's measured statistics even at 20."""
-    assert main(["validate", "--seeds", "20", "--quiet", "--json", "v.json"]) == 0
+    """Every check of the shipped suite on 20 seeds, fixed-n (the suite's own use 30-100): the
+    shipped thresholds sit ~3 interval half-widths from the MPC's measured statistics even at
+    20. (Sequential, on the suite's own seeds: tests/test_readme.py holds the README's table.)"""
+    assert main(["validate", "--fixed", "--seeds", "20", "--quiet", "--json", "v.json"]) == 0
     data = json.loads(open("v.json").read())
     assert {c["verdict"] for c in data["checks"]} == {PASS}
 

@@ -288,10 +288,26 @@ def test_requirement_checks_pass_and_fail_on_the_controllers_that_must(tmp_path)
 def test_a_requirement_rate_is_the_satisfied_share(tmp_path):
     """--fixed on 30 seeds: the open loop's rate is the share of its rows with robustness >= 0,
     Wilson's interval from scipy."""
-    code, data = validate_json(tmp_path, REQUIREMENT_SUITE, "--fixed", "--out", "kept")
+    plain = '''
+[[check]]
+name = "open loop drifts"
+controller = "open-loop"
+scenario = "lqr-wind"
+metric = "final_position_error"
+statistic = "median"
+comparator = ">="
+threshold = 1.0
+'''
+    first = REQUIREMENT_SUITE.index("[[check]]")
+    suite = REQUIREMENT_SUITE[:first] + plain.lstrip() + "\n" + REQUIREMENT_SUITE[first:]
+    code, data = validate_json(tmp_path, suite, "--fixed", "--out", "kept")
+    # Every check judged its 30 rows: configurations with different requirement columns run
+    # as separate campaigns (a campaign's columns are fixed by its first row).
+    assert [c["n"] for c in data["checks"]] == [30, 30, 30, 30]
     rate = {c["name"]: c for c in data["checks"]}["open loop does not settle"]
     rows = pa_rows(tmp_path / "kept")
-    loop = rows.filter(pc.equal(rows.column("controller"), "open-loop"))
+    loop = rows.filter(pc.and_(pc.equal(rows.column("controller"), "open-loop"),
+                               pc.equal(rows.column("scenario"), "mpc-wind")))
     (column,) = [n for n in loop.column_names if "settles" in n and "robustness" in n
                  or n == "req_settles"]
     satisfied = int(np.count_nonzero(np.asarray(loop.column(column).to_pylist()) >= 0))
@@ -334,3 +350,22 @@ formula = "eventually (nope > 1)"
 [[check]]''', 1))
     assert main(["validate", str(path)]) == 2
     assert "requirement 'spare': field 'formula': unknown signal 'nope'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("statistic, needed", [("median", 10), ("p90", 40), ("p99", 320)])
+def test_a_ceiling_below_what_a_quantile_needs_to_pass_is_refused_before_any_episode(
+        tmp_path, capsys, statistic, needed):
+    """docs/sequential.md: the quantile CS's upper end is finite from 10 / 40 / 320 episodes
+    (tests/test_sequential.py derives them from scipy). One below is refused in one line, exit
+    2, before any episode (no campaign directory appears); at it, the check runs."""
+    suite = MEDIAN_SUITE.format(threshold=2.0, seeds=1).replace('"median"', f'"{statistic}"')
+    path = tmp_path / "suite.toml"
+    path.write_text(suite + f"max_seeds = {needed - 1}\n")
+    assert main(["validate", str(path), "--out", "kept"]) == 2
+    err = capsys.readouterr().err
+    assert f"its ceiling of {needed - 1} episodes is below" in err and err.count("\n") == 1
+    assert not (tmp_path / "kept").exists()
+    from harness.validate.rounds import ceiling_problem
+
+    (check,) = load_suite(path).checks
+    assert ceiling_problem(check, needed) is None

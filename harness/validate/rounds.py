@@ -16,6 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 
 from harness.campaign import Configuration, open_executor, run_campaign
@@ -50,6 +51,9 @@ def validate_sequential(suite: Suite, planned, *, controller: str, seeds: int | 
     checks = []  # (check, own, other, ceiling)
     for check, own, other in planned:
         check, ceiling = effective(check, seeds, max_seeds)
+        problem = ceiling_problem(check, ceiling)
+        if problem is not None:
+            raise ValueError(f"check {check.name!r}: {problem}")
         checks.append((check, own, other, ceiling))
     configs: dict[str, Configuration] = {}
     for _, own, other, _ in checks:
@@ -100,6 +104,25 @@ def validate_sequential(suite: Suite, planned, *, controller: str, seeds: int | 
                   verdicts=tuple(verdicts[i] for i in range(len(checks))),
                   elapsed_s=time.perf_counter() - started, episodes=episodes, fixed=False,
                   fixed_episodes=fixed_episodes(checks))
+
+
+def ceiling_problem(check: Check, ceiling: int) -> str | None:
+    """Why a quantile check could never PASS below its ceiling, or None: its CS's end on the
+    side PASS needs stays infinite until n reaches quantile_ranks' finite rank (10 episodes
+    for a median, 40 for a p90, 320 for a p99)."""
+    from harness import sequential
+
+    if check.is_hard or check.statistic not in sequential.QUANTILES:
+        return None
+    p = sequential.QUANTILES[check.statistic]
+    n = np.arange(1, max(ceiling, 1) + 1)
+    low, high = sequential.quantile_ranks(p, n)
+    finite = (high + 1 <= n) if check.comparator in ("<", "<=") else (low >= 1)
+    if finite.any():
+        return None
+    return (f"its ceiling of {ceiling} episodes is below what a {check.statistic}'s "
+            f"confidence sequence needs before it can PASS; raise max_seeds (--max-seeds) or "
+            f"use --fixed")
 
 
 def _limits(checks, verdicts) -> dict[str, int]:

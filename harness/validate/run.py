@@ -79,13 +79,18 @@ def validate(suite: Suite, *, controller: str = DEFAULT_CONTROLLER, seeds: int |
             if configuration is not None:
                 before = needed.get(configuration.config_hash, (configuration, 0))[1]
                 needed[configuration.config_hash] = (configuration, max(before, len(span)))
-    by_count: dict[int, list[Configuration]] = {}
+    # One campaign per seed count and set of requirements: a campaign's metric columns are
+    # fixed by its first row, so configurations whose rows carry different req columns
+    # cannot share one (a suite without requirements runs exactly as before).
+    by_count: dict[tuple[int, tuple[str, ...]], list[Configuration]] = {}
     for configuration, count in needed.values():
-        by_count.setdefault(count, []).append(configuration)
+        names = tuple(sorted(name for name, _ in configuration.scenario.requirements))
+        by_count.setdefault((count, names), []).append(configuration)
     tables, episodes = [], 0
     with open_executor(workers=workers, dask=dask) as executor:
-        for count, configs in sorted(by_count.items()):
-            where = None if directory is None else Path(directory) / f"seeds-{count}"
+        for (count, names), configs in sorted(by_count.items()):
+            label = f"seeds-{count}" + "".join(f"-{name}" for name in names)
+            where = None if directory is None else Path(directory) / label
             result = run_campaign(configs, seed_range(suite.first_seed, count),
                                   directory=where, executor=executor, resume=where is not None
                                   and where.exists(), progress=progress)

@@ -3,7 +3,8 @@ PYTHON ?= python3
 VENV ?= .venv
 PY := $(VENV)/bin/python
 
-.PHONY: run test lint bench bench-physics bench-mpc bench-record bench-campaign figures clean
+.PHONY: run test test-browser lint bench bench-physics bench-mpc bench-record bench-campaign \
+	bench-failures bench-requirements figures clean
 
 # The stamp re-installs when pyproject.toml changes.
 $(VENV)/.installed: pyproject.toml
@@ -13,15 +14,27 @@ $(VENV)/.installed: pyproject.toml
 	touch $@
 
 # What the controllers do (side by side), then whether the report's claims hold (verdicts).
+# A FAIL verdict (exit 1: the seed's MPC fails the steady-breeze check, by design) is a finding
+# that `make run` prints, not an error of it; bad input (exit 2) still stops it.
 run: $(VENV)/.installed
 	$(PY) -m harness compare lqr-nominal lqr-wind mpc-wind
-	$(PY) -m harness validate --quiet
+	$(PY) -m harness validate --quiet || test $$? -eq 1
 
 lint: $(VENV)/.installed
 	$(PY) -m ruff check .
 
 test: lint
 	$(PY) -m pytest
+
+# The report and Rerun's web viewer in a real headless Chromium (Debian's chromium package,
+# driven by playwright: pip install -e '.[browser]'); ~1-2 min, so not part of `make test`.
+# Without chromium or playwright the tests skip, saying which is missing.
+$(VENV)/.browser: $(VENV)/.installed
+	$(PY) -m pip install --quiet -e '.[test,dask,browser]'
+	touch $@
+
+test-browser: $(VENV)/.browser
+	$(PY) -m pytest -m browser
 
 bench-physics: $(VENV)/.installed
 	$(PY) benchmarks/physics.py
@@ -37,7 +50,14 @@ bench-record: $(VENV)/.installed
 bench-campaign: $(VENV)/.installed
 	$(PY) benchmarks/campaign.py
 
-bench: bench-physics bench-mpc bench-record bench-campaign
+# Failure search against exact answers and a 1e5-episode Monte Carlo campaign (~20 min).
+bench-failures: $(VENV)/.installed
+	$(PY) benchmarks/failures.py
+
+bench-requirements: $(VENV)/.installed
+	$(PY) benchmarks/requirements.py
+
+bench: bench-physics bench-mpc bench-record bench-campaign bench-failures bench-requirements
 
 # The README's pictures of the seed's Figs. 1-3, made by the harness itself.
 figures: $(VENV)/.installed

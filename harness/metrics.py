@@ -74,7 +74,26 @@ def summary(episode: Episode, task: Task) -> dict:
                        "max": int(episode.wait_steps.max())},
         "steps": len(episode.times),
         "physics_steps": len(episode.physics_controls),
+        "disturbance_estimate": disturbance_estimate(episode, task),
     }
+
+
+def disturbance_estimate(episode: Episode, task: Task) -> dict:
+    """The push the controller estimated (Prediction.disturbance, m/s^2), for the offset-free
+    MPC: the last estimate, its largest norm, and the calls at which it exceeded a_max, where
+    no control can cancel it and the controller planned for the most the bound allows. Fixed
+    keys, null for a controller that estimates none, so a campaign's columns never depend on
+    the controller."""
+    estimates = [p.disturbance for p in episode.predictions
+                 if p is not None and p.disturbance is not None]
+    if not estimates:
+        return {"final_x": None, "final_y": None, "final_norm": None, "max_norm": None,
+                "saturated_steps": None}
+    norms = np.linalg.norm(np.asarray(estimates, dtype=float), axis=1)
+    return {"final_x": float(estimates[-1][0]), "final_y": float(estimates[-1][1]),
+            "final_norm": float(norms[-1]),
+            "max_norm": float(norms.max()),
+            "saturated_steps": int(np.count_nonzero(norms > task.a_max))}
 
 
 def _stats(values: np.ndarray) -> dict:
@@ -84,11 +103,13 @@ def _stats(values: np.ndarray) -> dict:
             "max": float(values.max())}
 
 
-def report(run) -> dict:
+def report(run, *, config: bool = True) -> dict:
     """The JSON of one run (`run --json`). Later issues add keys; none is ever renamed.
 
     Args:
       run: a harness.experiment.Run.
+      config: include the resolved config (a campaign row, which is keyed by its hash, leaves
+        it out: turning it into a dict is a third of a short episode's bookkeeping).
     """
     scenario = run.scenario
     plan = run.plan
@@ -104,7 +125,7 @@ def report(run) -> dict:
         "sim": scenario.sim.plant,
         "seed": run.seed,
         "controller": scenario.controller,
-        "config": scenario.to_dict(),
+        **({"config": scenario.to_dict()} if config else {}),
         "plan": ({"objective": plan.objective, "status": plan.status,
                   "solve_ms": plan.solve_time * 1e3} if plan is not None else
                  {"objective": None, "status": "no feasible plan", "solve_ms": None,

@@ -1,12 +1,11 @@
-"""Rerun recordings of runs: the only module that imports rerun.
+"""Rerun recordings of runs: streams, the blueprint, the file written whole.
 
 Every run is logged to its own explicit RecordingStream (never the global one), whole series
 at a time with send_columns, and saved with a blueprint built here so that the viewer opens on
 the seed's figures: the path, the plan and the MPC's horizon in 2-D; the controls against
 a_max, the wind, the distance to the goal, solve times and the model residual over time.
 
-Timelines: `sim_time` (a duration; physics-rate and control-rate data) and `step` (the
-controller call index; control-rate data only).
+What each run logs, entity by entity, is harness.record_entities.
 """
 
 from __future__ import annotations
@@ -27,28 +26,14 @@ import rerun as rr
 import rerun.blueprint as rrb
 import rerun.chunk as rrc
 
-from harness import requirements
 from harness.experiment import Run
 from harness.files import OutputError, write_bytes
+from harness.record_entities import _horizons, _pushes, _root, log_run
 
 APPLICATION_ID = "freeflyer-harness"
-# Arrow lengths in the 2-D view, chosen so that a_max and a typical gust (|w| / dt ~ 4 N) both
-# draw about half a metre: 1 m per unit would hide the path under the arrows.
-CONTROL_ARROW = 0.25  # m per m/s^2
-WIND_ARROW = 0.1  # m per N
-AIR_ARROW = 0.2  # m per m/s: a 2.5 m/s breeze draws half a metre
 # Encoding an mpc-wind recording takes ~10 ms: a flush still busy after this long is stuck.
 FLUSH_TIMEOUT = 30.0  # s
 PACKAGES = ("freeflyer-harness", "mujoco", "numpy", "cvxpy", "clarabel", "rerun-sdk")
-
-EXECUTED = [70, 130, 230]
-PLANNED = [150, 150, 150]
-HORIZON = [240, 120, 30]
-CONTROL = [220, 50, 50]
-WIND = [40, 160, 90]
-AIR = [90, 200, 230]
-LIMIT = [230, 230, 230]
-REQUIREMENT = [200, 60, 200]
 
 
 @functools.cache  # reading package metadata costs ~7 ms, a third of a recording
@@ -60,198 +45,6 @@ def versions() -> dict[str, str]:
         except importlib.metadata.PackageNotFoundError:
             found[name] = "not installed"
     return found
-
-
-def _root(prefix: str) -> str:
-    """The entity root of a run: "" (the recording's root) or "/<prefix>"."""
-    return f"/{prefix}" if prefix else ""
-
-
-def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> None:
-    """Log one run's arrays under /<prefix> (the root when prefix is empty)."""
-    root = _root(prefix)
-    episode, task = run.episode, run.scenario.task
-    sim_time = rr.TimeColumn("sim_time", duration=episode.physics_times)
-    call_time = rr.TimeColumn("sim_time", duration=episode.times)
-    call_step = rr.TimeColumn("step", sequence=np.arange(len(episode.times)))
-    positions = episode.physics_states[:, :2]
-
-    # 2-D world: static references, the path at physics rate (shown as a trail up to the time
-    # cursor), then what changes at each controller call: robot, arrows, MPC horizon.
-    if run.plan is not None:
-        recording.log(f"{root}/world/plan",
-                      rr.LineStrips2D(run.plan.states[None, :, :2], colors=PLANNED, radii=0.015,
-                                      labels="trajectory plan"), static=True)
-    start_label = "start" if run.plan is not None else "start (no feasible reference plan)"
-    recording.log(f"{root}/world/start", rr.Points2D([task.x_start[:2]], radii=0.08,
-                                                       colors=[60, 60, 60], labels=start_label),
-                  static=True)
-    recording.log(f"{root}/world/goal", rr.Points2D([task.x_goal[:2]], radii=0.08,
-                                                      colors=[20, 150, 20], labels="goal"),
-                  static=True)
-    recording.log(f"{root}/world/executed", rr.LineStrips2D(positions[None], colors=EXECUTED + [90],
-                                                              radii=0.01), static=True)
-    recording.send_columns(f"{root}/world/path", indexes=[sim_time],
-                           columns=rr.Points2D.columns(positions=positions))
-    recording.log(f"{root}/world/path", rr.Points2D.from_fields(radii=0.02, colors=EXECUTED),
-                  static=True)
-    robot = episode.states[:-1, :2]
-    recording.send_columns(f"{root}/world/robot", indexes=[call_time, call_step],
-                           columns=rr.Points2D.columns(positions=robot))
-    recording.log(f"{root}/world/robot", rr.Points2D.from_fields(radii=0.1, colors=EXECUTED),
-                  static=True)
-    recording.send_columns(
-        f"{root}/world/control", indexes=[call_time, call_step],
-        columns=rr.Arrows2D.columns(origins=robot, vectors=CONTROL_ARROW * episode.controls))
-    recording.log(f"{root}/world/control", rr.Arrows2D.from_fields(colors=CONTROL, radii=0.02),
-                  static=True)
-    interval_starts = episode.physics_times[:-1:episode.steps_per_interval]
-    shown = len(interval_starts)  # fewer than the kicks drawn when the episode diverged
-    wind_force = run.scenario.sim.mass * episode.disturbances[:shown, 2:] / task.dt
-    recording.send_columns(
-        f"{root}/world/wind", indexes=[rr.TimeColumn("sim_time", duration=interval_starts)],
-        columns=rr.Arrows2D.columns(origins=episode.interval_states[:shown, :2],
-                                    vectors=WIND_ARROW * wind_force))
-    recording.log(f"{root}/world/wind", rr.Arrows2D.from_fields(colors=WIND, radii=0.02),
-                  static=True)
-    if episode.weather.air is not None:
-        # The air the robot meets at each controller call (the kicks above are zero in air).
-        calls = np.arange(len(episode.times)) * episode.replan_every
-        recording.send_columns(
-            f"{root}/world/air", indexes=[call_time, call_step],
-            columns=rr.Arrows2D.columns(origins=robot,
-                                        vectors=AIR_ARROW * episode.weather.air[calls]))
-        recording.log(f"{root}/world/air", rr.Arrows2D.from_fields(colors=AIR, radii=0.02),
-                      static=True)
-    strips = _horizons(run)
-    if strips is not None:
-        if len({strip.shape for strip in strips}) == 1:
-            strips = np.stack(strips)  # rerun converts one array whole, a list strip by strip
-        recording.send_columns(f"{root}/world/horizon", indexes=[call_time, call_step],
-                               columns=rr.LineStrips2D.columns(strips=strips))
-        recording.log(f"{root}/world/horizon",
-                      rr.LineStrips2D.from_fields(colors=HORIZON, radii=0.02), static=True)
-
-    # Time series. The held controls at physics rate draw the zero-order-hold staircase.
-    controls = episode.physics_controls
-    norms = np.linalg.norm(controls, axis=1)
-    held_times = rr.TimeColumn("sim_time", duration=episode.physics_times[:-1])
-    recording.send_columns(f"{root}/control/u", indexes=[held_times],
-                           columns=rr.Scalars.columns(scalars=np.column_stack(
-                               [controls, norms])))
-    recording.log(f"{root}/control/u", rr.SeriesLines(names=["u_x", "u_y", "||u||"],
-                                                      colors=[[200, 80, 60], [60, 80, 200],
-                                                              [30, 160, 30]]), static=True)
-    limit_times = rr.TimeColumn("sim_time", duration=episode.physics_times[[0, -1]])
-    recording.send_columns(f"{root}/control/a_max", indexes=[limit_times],
-                           columns=rr.Scalars.columns(scalars=[task.a_max, task.a_max]))
-    recording.log(f"{root}/control/a_max", rr.SeriesLines(names="a_max", colors=LIMIT,
-                                                          widths=1.5), static=True)
-    # Constant over each interval: two points per interval draw the staircase exactly.
-    edges = episode.physics_times[::episode.steps_per_interval][:shown + 1]
-    recording.send_columns(
-        f"{root}/wind/force",
-        indexes=[rr.TimeColumn("sim_time", duration=np.column_stack(
-            [edges[:-1], edges[1:] - 1e-9]).ravel())],
-        columns=rr.Scalars.columns(scalars=np.repeat(wind_force, 2, axis=0)))
-    recording.log(f"{root}/wind/force", rr.SeriesLines(names=["F_x [N]", "F_y [N]"]),
-                  static=True)
-    weather = episode.weather
-    p = len(episode.physics_controls)
-    if weather.gust is not None:
-        recording.send_columns(f"{root}/wind/gust", indexes=[held_times],
-                               columns=rr.Scalars.columns(
-                                   scalars=run.scenario.sim.mass * weather.gust[:p]))
-        recording.log(f"{root}/wind/gust", rr.SeriesLines(names=["gust F_x [N]",
-                                                                 "gust F_y [N]"]), static=True)
-    if weather.air is not None:
-        recording.send_columns(f"{root}/wind/air", indexes=[held_times],
-                               columns=rr.Scalars.columns(scalars=weather.air[:p]))
-        recording.log(f"{root}/wind/air", rr.SeriesLines(names=["air v_x [m/s]",
-                                                                "air v_y [m/s]"]), static=True)
-    distance = np.linalg.norm(positions - task.x_goal[:2], axis=1)
-    recording.send_columns(f"{root}/error/distance_to_goal", indexes=[sim_time],
-                           columns=rr.Scalars.columns(scalars=distance))
-    recording.log(f"{root}/error/distance_to_goal", rr.SeriesLines(names="distance to goal [m]"),
-                  static=True)
-    if run.scenario.requirements:
-        _log_requirements(recording, run, root, sim_time)
-    residual = np.linalg.norm(episode.model_residual, axis=1)
-    recording.send_columns(f"{root}/residual/model", indexes=[call_time, call_step],
-                           columns=rr.Scalars.columns(scalars=residual))
-    recording.log(f"{root}/residual/model",
-                  rr.SeriesLines(names="||plant - ZOH model|| per step"), static=True)
-    if run.twin_difference is not None:
-        recording.send_columns(f"{root}/residual/twin", indexes=[call_time, call_step],
-                               columns=rr.Scalars.columns(scalars=np.linalg.norm(
-                                   run.twin_difference[:-1], axis=1)))
-        recording.log(f"{root}/residual/twin", rr.SeriesLines(names="||MuJoCo - analytic||"),
-                      static=True)
-    recording.send_columns(f"{root}/solve/act_ms", indexes=[call_time, call_step],
-                           columns=rr.Scalars.columns(scalars=episode.act_times * 1e3))
-    recording.log(f"{root}/solve/act_ms", rr.SeriesLines(names="controller call [ms]"),
-                  static=True)
-    solved = np.isfinite(episode.solve_times)
-    if solved.any():
-        recording.send_columns(
-            f"{root}/solve/time_ms",
-            indexes=[rr.TimeColumn("sim_time", duration=episode.times[solved]),
-                     rr.TimeColumn("step", sequence=np.flatnonzero(solved))],
-            columns=rr.Scalars.columns(scalars=episode.solve_times[solved] * 1e3))
-        recording.log(f"{root}/solve/time_ms", rr.SeriesLines(names="solve time [ms]"),
-                      static=True)
-
-
-def _log_requirements(recording: rr.RecordingStream, run: Run, root: str,
-                      sim_time: rr.TimeColumn) -> None:
-    """Each requirement's robustness over time (the formula evaluated from each t: where it
-    crosses zero is when it breaks), the margin of an `always`/`eventually` body at each t, and
-    what can be drawn in the 2-D view: goal balls (`dist <= r`) and walls (`px`/`py` against a
-    number)."""
-    episode, task = run.episode, run.scenario.task
-    if episode.divergence is not None:
-        return  # no robustness for a blown-up state (the JSON says null)
-    values = requirements.signals(episode, task, mass=run.scenario.sim.mass)
-    low, high = episode.physics_states[:, :2].min(axis=0), episode.physics_states[:, :2].max(
-        axis=0)
-    span = max(float(np.max(high - low)), 1.0)
-    for compiled in requirements.compile_all(run.scenario):
-        series = {"robustness": requirements.evaluate(compiled, values)}
-        if isinstance(compiled.root, requirements.Temporal):
-            series["margin"] = requirements.evaluate(
-                requirements.Compiled(compiled.name, compiled.formula, compiled.root.arg,
-                                      compiled.timestep, 0), values)
-        for what, trace in series.items():
-            # Windows cut at the end are +-inf there: drawn as a gap, not as a spike.
-            trace = np.where(np.isfinite(trace), trace, np.nan)
-            path = f"{root}/requirements/{compiled.name}/{what}"
-            recording.send_columns(path, indexes=[sim_time],
-                                   columns=rr.Scalars.columns(scalars=trace))
-            label = (f"{compiled.name}: robustness of {compiled.formula}" if what == "robustness"
-                     else f"{compiled.name}: margin of the body at t")
-            recording.log(path, rr.SeriesLines(names=label), static=True)
-        for i, (kind, value) in enumerate(requirements.drawable(compiled.root)):
-            path = f"{root}/world/requirements/{compiled.name}/{i}"
-            if kind == "ball":
-                circle = task.x_goal[:2] + value * np.column_stack(
-                    [np.cos(np.linspace(0, 2 * np.pi, 97)), np.sin(np.linspace(0, 2 * np.pi, 97))])
-                recording.log(path, rr.LineStrips2D([circle], colors=REQUIREMENT, radii=0.015),
-                              static=True)
-            else:
-                ends = np.array([low - span, high + span])
-                line = ([[value, ends[0, 1]], [value, ends[1, 1]]] if kind == "px"
-                        else [[ends[0, 0], value], [ends[1, 0], value]])
-                recording.log(path, rr.LineStrips2D([line], colors=REQUIREMENT, radii=0.02,
-                                                    labels=f"{compiled.name}"), static=True)
-
-
-def _horizons(run: Run) -> list[np.ndarray] | None:
-    """The predicted path (N + 1, 2) of every controller call, or None unless every call
-    made a prediction (a horizon missing at some steps would be a misleading picture)."""
-    predictions = run.episode.predictions
-    if any(p is None for p in predictions):
-        return None
-    return [p.states[:, :2] for p in predictions]
 
 
 def _bounds(runs: list[Run]) -> rrb.VisualBounds2D:
@@ -271,6 +64,8 @@ def _run_views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bo
     base = _root(prefix)
     title = f"{run.scenario.name} ({run.scenario.controller}, {run.scenario.sim.plant})"
     shown = "path and plan" if _horizons(run) is None else "path, plan, MPC horizon"
+    if _pushes(run) is not None:
+        shown += ", estimated push (magenta) beside the push over each hold (grey)"
     if run.plan is None:
         shown = shown.replace("plan", "no feasible plan", 1)
     if run.episode.divergence is not None:
@@ -286,8 +81,12 @@ def _run_views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bo
                                  origin=f"{base}/control")
     if compact:
         return [world, control]
+    pushes = [] if _pushes(run) is None else [
+        rrb.TimeSeriesView(name="push the model lacks [N]: estimated and over each hold",
+                           origin=f"{base}/disturbance")]
     return [world, control,
             rrb.TimeSeriesView(name="wind: force [N], air [m/s]", origin=f"{base}/wind"),
+            *pushes,
             rrb.TimeSeriesView(name="distance to goal [m]", origin=f"{base}/error"),
             rrb.TimeSeriesView(name="one-step model residual (and twin difference)",
                                origin=f"{base}/residual"),
@@ -442,3 +241,51 @@ def interrupts_deferred() -> Iterator[None]:
         signal.signal(signal.SIGINT, previous)
     if received:
         raise KeyboardInterrupt
+
+
+def with_active_blueprint(path: str | os.PathLike) -> bytes:
+    """The .rrd at `path` re-encoded so that its blueprint is made active, for the web viewer.
+
+    A recording carries its blueprint as the default one (`make_default`, not `make_active`),
+    after the recording's first messages. The native viewer reads the whole file before it lays
+    out anything; the web viewer fetches it in pieces, may draw a frame in between, and then
+    keeps the default grid it made for the recording. Sent again as the active blueprint
+    (`make_active=True`) it wins whatever arrived first. The chunks themselves are copied
+    unchanged: the same recording id, entities, times and properties.
+
+    Raises:
+      OutputError: not a readable recording.
+    """
+    from rerun.recording_stream import RecordingStream
+
+    try:
+        reader = rrc.RrdReader(path)
+        recordings, blueprints = reader.recordings(), reader.blueprints()
+    except (RuntimeError, ValueError, OSError) as error:
+        raise OutputError(f"{path}: not a readable recording: "
+                          f"{' '.join(str(error).split())}") from None
+    if not recordings:
+        raise OutputError(f"{path}: no recording in the file")
+    first = recordings[0]
+    stream = rr.RecordingStream(first.application_id, recording_id=first.recording_id)
+    try:
+        sink = stream.binary_stream()
+        if blueprints:
+            # As rerun.blueprint.api.create_in_memory_blueprint builds one, from the file's
+            # blueprint chunks instead of a Blueprint object.
+            import rerun_bindings
+
+            layout = RecordingStream._from_native(rerun_bindings.new_blueprint(
+                application_id=first.application_id, make_default=False,
+                make_thread_default=False, default_enabled=True))
+            rr.send_chunks(reader.stream(store=blueprints[-1]), recording=layout)
+            rerun_bindings.send_blueprint(layout.memory_recording().storage, make_active=True,
+                                          make_default=True, recording=stream.to_native())
+        for recording in recordings:
+            rr.send_chunks(reader.stream(store=recording), recording=stream)
+        data = sink.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT)
+    finally:
+        with interrupts_deferred():
+            stream.disconnect()
+            del stream
+    return data

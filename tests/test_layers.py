@@ -11,7 +11,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("controllers", "harness")
 ALLOWED = {"mujoco": {"harness/plants/mujoco.py", "harness/conformance.py"},
-           "rerun": {"harness/record.py", "harness/campaign/recording.py"},
+           "rerun": {"harness/record.py", "harness/record_entities.py",
+                     "harness/campaign/recording.py"},
            "dask": {"harness/campaign/executors.py"},
            "distributed": {"harness/campaign/executors.py"},
            "harness": set()}
@@ -29,11 +30,14 @@ FLOORS = (
     ("harness.runner", "harness.disturbance"),  # 3: the closed loop; z -> weather of a config
     ("harness.experiment", "harness.metrics", "harness.conformance"),  # 4: one episode
     # 5: views and statistics of runs
-    ("harness.record", "harness.plot", "harness.stats", "harness.sequential"),
+    ("harness.record", "harness.record_entities", "harness.plot", "harness.stats",
+     "harness.sequential"),
     ("harness.campaign",),  # 6: many episodes
     ("harness.search",),  # 7: failure search, on the campaign executors
-    ("harness.validate",),  # 8: verdicts on campaigns
-    ("harness.commands", "harness.cli", "harness.__main__"),  # 9: the command line
+    ("harness.validate", "harness.html_report"),  # 8: verdicts on campaigns, their page
+    # 9: the command line (a package's command module is a command: it may write the page)
+    ("harness.commands", "harness.campaign.command", "harness.validate.command",
+     "harness.view", "harness.cli", "harness.__main__"),
 )
 
 # Lines a module or function may have, and the justified exceptions.
@@ -43,13 +47,6 @@ LONG_MODULES = {
     # The scenario table and its config dataclasses; being changed on another branch now:
     # split (configs / the named scenarios) when that lands.
     "harness/scenarios.py",
-    # Landed with 545 lines (f34ca52, STL requirements): parser, checks and the compiled
-    # evaluators; its owner splits it (parse / evaluate) next.
-    "harness/requirements.py",
-    # The run recording grew the requirements' views (444 lines) while the offset-free branch
-    # adds the observer's: split into a package (streams / run entities / blueprint) when it
-    # lands.
-    "harness/record.py",
 }
 LONG_FUNCTIONS = {
     # The closed loop: it runs once per physics step at replan_every=1, so it is one function
@@ -61,7 +58,7 @@ LONG_FUNCTIONS = {
     "controllers/mpc/active_set.py:_solve",
     # Logs every array of a run in one pass over one recording stream; being changed on
     # another branch now (split it there: per entity group).
-    "harness/record.py:log_run",
+    "harness/record_entities.py:log_run",
 }
 
 

@@ -128,7 +128,8 @@ def test_the_readme_verdict_table_is_what_validate_prints(tmp_path, monkeypatch,
     under load), and the seconds of the totals line. The episodes run are deterministic (every
     other verdict is a function of seeded episodes), so the totals' count is held too."""
     monkeypatch.chdir(tmp_path)
-    assert main(["validate", "--quiet"]) == 0
+    # Exit 1: the steady-breeze check FAILs the seed's MPC by design (the suite says why).
+    assert main(["validate", "--quiet"]) == 1
     printed = capsys.readouterr().out.splitlines()
     expected = readme_validate_table()
     assert len(printed) == len(expected)

@@ -51,10 +51,11 @@ def flags_named(flags: dict[str, str] = FLAGS) -> Iterator[None]:
 
 def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             sweeps: Sequence[str] = (), overrides: Sequence[str] = (), sim: str | None = None,
-            controller: str | None = None, workers: int | None = None, dask: str | None = None,
+            controller: str | None = None, requires: Sequence[str] = (),
+            workers: int | None = None, dask: str | None = None,
             out: str | None = None, resume: bool = False, radius: float = SUCCESS_RADIUS,
             record: bool = True, png: bool = False, json_path: str | None = None,
-            quiet: bool = False) -> int:
+            quiet: bool = False, html: str | None = None) -> int:
     """`python -m harness campaign`: validate everything, run, write and print the outputs.
 
     Raises:
@@ -66,13 +67,18 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             raise ParameterError(f"`radius` must be a number > 0, got {radius}")
         parsed = [parse_sweep(s) for s in sweeps]
         configs = configurations(names, sweeps=parsed, overrides=overrides, sim=sim,
-                                 controller=controller)
+                                 controller=controller, requires=requires)
         check_size(len(configs), seed_span)
         _prepare_all(configs)
-        directory = Path(out) if out else default_directory(names, parsed, overrides, sim,
+        directory = Path(out) if out else default_directory(names, parsed, [*overrides,
+                                                                            *requires], sim,
                                                             controller, seed_span)
         if json_path:
             check_writable(json_path)
+        if html:
+            from harness.html_report import check_target
+
+            check_target(html)
         if png:
             from harness.plot import require_matplotlib
 
@@ -99,7 +105,7 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
     from harness import stats  # as in schedule: not in the workers' preloaded imports
 
     _write_outputs(result, directory, record=record, png=png, json_path=json_path,
-                   radius=radius)
+                   radius=radius, html=html)
     # The numbers are written either way; an episode that raised or diverged is a failure of
     # the configuration, not a statistic, so the exit code says so.
     broken = stats.broken_count(result.summary)
@@ -121,7 +127,7 @@ def _prepare_all(configs: Sequence[Configuration]) -> None:
 
 
 def _write_outputs(result: CampaignResult, directory: Path, *, record: bool, png: bool,
-                   json_path: str | None, radius: float) -> None:
+                   json_path: str | None, radius: float, html: str | None = None) -> None:
     """The summary (printed, and as JSON), the recording and figures; then what was written."""
     from harness import stats
 
@@ -142,6 +148,11 @@ def _write_outputs(result: CampaignResult, directory: Path, *, record: bool, png
         written += write_campaign_figures(directory, result, radius=radius)
     if json_path:
         written.append(Path(json_path))
+    if html:
+        from harness.html_report import write_campaign_report
+
+        written.append(write_campaign_report(html, result, radius=radius,
+                                             recording=directory / RECORDING if record else None))
     print("wrote " + ", ".join(str(p) for p in written))
     if record:
         print(f"  (open the recording with: rerun {directory / RECORDING})")

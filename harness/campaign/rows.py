@@ -91,7 +91,7 @@ def episode_row(configuration: Configuration, setup: Setup, seed: int) -> dict:
     started = time.perf_counter()
     try:
         run = run_seed(setup, seed)
-        metrics = flatten_metrics(report(run))
+        metrics = flatten_metrics(report(run, config=False))
     except Exception as error:
         return error_row(configuration, seed, one_line(error))
     episode = run.episode
@@ -135,8 +135,12 @@ def flatten_metrics(data: dict) -> dict[str, float | None]:
             out[name] = None if value is None else float(value)
 
     for key, value in data.items():
-        if key not in ("config", "seed"):
+        if key not in ("config", "seed", "requirements"):
             visit(key, value)
+    # A requirement is one column, its robustness (satisfied is robustness >= 0; null for a
+    # diverged episode, which satisfies none).
+    for name, found in data.get("requirements", {}).items():
+        out[f"{REQUIREMENT_PREFIX}{name}"] = found["robustness"]
     # `diverged` is null in a healthy run and a dict in a diverged one: left alone it would give
     # columns only to the diverged rows, and the metric columns are fixed by the first row that
     # reaches disk, so they would be dropped. Its columns are named in every row.
@@ -147,3 +151,4 @@ def flatten_metrics(data: dict) -> dict[str, float | None]:
 
 
 DIVERGED_COLUMNS = ("diverged_time", "diverged_physics_step", "diverged_control_step")
+REQUIREMENT_PREFIX = "req_"  # req_NAME: the robustness of requirement NAME

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from xml.etree import ElementTree
 
@@ -15,7 +16,9 @@ from harness.validate.verdicts import FAIL, INCONCLUSIVE, PASS, Verdict
 class Report:
     """Attributes: suite, controller (under test), verdicts, elapsed_s, episodes (run by this
     call), fixed (fixed-n verdicts, --fixed), fixed_episodes (what --fixed runs: each
-    configuration on the most seeds any check asks of it)."""
+    configuration on the most seeds any check asks of it); rows (the campaign rows judged)
+    and judged ((configuration, paired one or None, seeds) per verdict), for views that draw
+    what was judged (harness.html_report)."""
 
     suite: Suite
     controller: str
@@ -24,6 +27,8 @@ class Report:
     episodes: int
     fixed: bool = True
     fixed_episodes: int | None = None
+    rows: object = dataclasses.field(default=None, compare=False, repr=False)
+    judged: tuple = dataclasses.field(default=(), compare=False, repr=False)
 
     def counts(self) -> dict[str, int]:
         return {v: sum(1 for x in self.verdicts if x.verdict == v)

@@ -100,10 +100,13 @@ def validate_sequential(suite: Suite, planned, *, controller: str, seeds: int | 
             if progress is not None:
                 progress.write(f"validate: {episodes} episodes, {len(verdicts)} of "
                                f"{len(checks)} checks decided")
-    return Report(suite=suite, controller=controller,
-                  verdicts=tuple(verdicts[i] for i in range(len(checks))),
+    final = tuple(verdicts[i] for i in range(len(checks)))
+    return Report(suite=suite, controller=controller, verdicts=final,
                   elapsed_s=time.perf_counter() - started, episodes=episodes, fixed=False,
-                  fixed_episodes=fixed_episodes(checks))
+                  fixed_episodes=fixed_episodes(checks),
+                  rows=pa.concat_tables(list(tables.values()), promote_options="permissive"),
+                  judged=tuple((own, other, seed_range(first, max(v.n, 1)))
+                               for (_, own, other, _), v in zip(checks, final, strict=True)))
 
 
 def ceiling_problem(check: Check, ceiling: int) -> str | None:

@@ -100,4 +100,5 @@ def validate(suite: Suite, *, controller: str = DEFAULT_CONTROLLER, seeds: int |
     verdicts = tuple(judge(check, table, own, span, other) for check, own, other, span in checks)
     return Report(suite=suite, controller=controller, verdicts=verdicts,
                   elapsed_s=time.perf_counter() - started, episodes=episodes, fixed=True,
-                  fixed_episodes=episodes)
+                  fixed_episodes=episodes, rows=table,
+                  judged=tuple((own, other, span) for _, own, other, span in checks))

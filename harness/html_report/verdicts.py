@@ -1,0 +1,128 @@
+"""`validate --html`: the verdict table, a figure of what each check judged, and the failing
+checks' worst seeds replayed and recorded."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from harness.html_report.page import (
+    FIGURES,
+    VERDICT_CLASS,
+    _badge,
+    _building,
+    _e,
+    _Recorder,
+    _recording_links,
+    _table,
+    _write_page,
+    judged_values,
+)
+
+# ---------------------------------------------------------------------------------------------
+# validate --html
+
+
+def _statistic_text(verdict) -> str:
+    check = verdict.check
+    if verdict.value is None:
+        return "-"
+    if check.is_hard:
+        return f"worst {verdict.value:.4g}"
+    if verdict.ci is None:
+        return f"{check.statistic} {verdict.value:.4g} (no interval)"
+    return f"{check.statistic} {verdict.value:.3g} [{verdict.ci[0]:.3g}, {verdict.ci[1]:.3g}]"
+
+
+def write_validate_report(directory: str | os.PathLike, report, *,
+                          label: str = "--html") -> Path:
+    """The report of a validate run.
+
+    Args:
+      report: a harness.validate.Report with its rows and what each verdict judged
+        (`report.rows`, `report.judged`: (configuration, paired configuration or None, seeds)
+        per verdict), as validate() returns it.
+
+    Returns:
+      DIR/index.html.
+
+    Raises:
+      OutputError: DIR cannot be (re)placed; nothing is left under DIR but what was there.
+    """
+    from harness.plot import write_verdict_figure
+
+    judged = list(report.judged)
+    if len(judged) != len(report.verdicts) or report.rows is None:
+        raise ValueError("the report carries no rows: run it with harness.validate.validate")
+    with _building(directory, label) as root:
+        recorder = _Recorder(root)
+        rows, sections, entries = [], [], []
+        for index, (verdict, (own, other, seeds)) in enumerate(
+                zip(report.verdicts, judged, strict=True), start=1):
+            check = verdict.check
+            anchor = f"check-{index:02d}"
+            _, values = judged_values(report.rows, own, seeds, check.metric, other)
+            figure = f"{FIGURES}/{anchor}.png"
+            write_verdict_figure(root / figure, verdict, values)
+            rows.append([f'<a href="#{anchor}">{_e(check.name)}</a>', _e(check.scenario),
+                         _e(verdict.controller if other is None else
+                            f"{verdict.controller} vs {check.against}"),
+                         _e(_statistic_text(verdict)),
+                         _e(f"{check.comparator} {check.threshold:g}"), str(verdict.n),
+                         _badge(verdict.verdict)])
+            worst = []
+            for w in verdict.worst:
+                entry = dict(w)
+                if verdict.verdict == "FAIL":
+                    entry.update(recorder.replay(
+                        f"{anchor}-seed{w['seed']}",
+                        [own] if other is None else [own, other], w["seed"],
+                        None if other is not None else check.metric))
+                worst.append(entry)
+            entries.append({**verdict.to_dict(), "figure": figure, "worst": worst})
+            sections.append(_check_section(anchor, verdict, figure, worst, check.metric))
+        counts = report.counts()
+        title = f"validate {report.suite.name}: {report.controller}"
+        head = (f"<p>{_e(report.controller)}: <b>{counts['PASS']} passed, {counts['FAIL']} "
+                f"failed, {counts['INCONCLUSIVE']} inconclusive</b> ({report.episodes} episodes "
+                f"run, {report.elapsed_s:.0f} s); suite <code>{_e(report.suite.path)}</code>. "
+                f"Each claim is judged on its statistic's 95 % interval: PASS when the whole "
+                f"interval is on the good side of the threshold, FAIL when it is wholly on the "
+                f"bad side, INCONCLUSIVE otherwise.</p>")
+        table = _table(["check", "scenario", "controller", "statistic [95 % CI]", "threshold",
+                        "episodes", "verdict"], rows, table_id="verdicts",
+                       classes=[VERDICT_CLASS[v.verdict] for v in report.verdicts],
+                       numeric={5})
+        _write_page(root, title, head + table + "\n".join(sections),
+                    {"kind": "validate", "suite": str(report.suite.path),
+                     "controller": report.controller, "counts": counts,
+                     "episodes": report.episodes, "elapsed_s": report.elapsed_s,
+                     "checks": entries})
+    return Path(directory) / "index.html"
+
+
+def _check_section(anchor: str, verdict, figure: str, worst: list[dict], metric: str) -> str:
+    check = verdict.check
+    parts = [f'<section class="check {VERDICT_CLASS[verdict.verdict]}" id="{anchor}">',
+             f"<h2>{_e(check.name)} {_badge(verdict.verdict)}</h2>",
+             f"<p>{_e(verdict.reason)}</p>",
+             f'<img src="{_e(figure)}" alt="{_e(check.name)}: {_e(check.statistic)} of '
+             f'{_e(metric)}">']
+    if verdict.seeds_hint is not None:
+        parts.append(f"<p>About {verdict.seeds_hint} seeds would likely decide it.</p>")
+    if worst:
+        recorded = verdict.verdict == "FAIL"
+        header = ["seed", "why", "replay and record", *(["recording"] if recorded else [])]
+        cells = []
+        for w in worst:
+            why = _e(w["why"])
+            if w.get("replayed") is not None:
+                why += f" (replayed: {w['replayed']:.4g})"
+            cells.append([str(w["seed"]), why, f"<code>{_e(w['command'])}</code>",
+                          *([_recording_links(w)] if recorded else [])])
+        parts.append("<p>Its worst seeds:</p>")
+        parts.append(_table(header, cells, table_id=f"{anchor}-worst"))
+    parts.append("</section>")
+    return "\n".join(parts)
+
+

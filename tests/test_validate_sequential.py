@@ -265,6 +265,9 @@ def test_requirement_checks_pass_and_fail_on_the_controllers_that_must(tmp_path)
     verdicts = {c["name"]: c for c in data["checks"]}
     assert verdicts["the MPC settles"]["verdict"] == PASS
     assert verdicts["open loop does not settle"]["verdict"] == FAIL
+    # Its worst seed's replay command carries the requirement, so `run` reports it as judged.
+    worst = verdicts["open loop does not settle"]["worst"][0]
+    assert "--require 'settles=always[4.1,5.1] (dist <= 3)'" in worst["command"]
     assert verdicts["the MPC keeps off the shipped wall"]["verdict"] == PASS
     assert code == 1
     # The MPC's two requirement checks share one configuration: its rows carry both columns.

@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from harness import scenarios
-from harness.campaign import Configuration, config_hash, configurations, resolve
+from harness.campaign import Configuration, configurations, resolve
 from harness.errors import SuiteError
 from harness.seeds import count_problem, seed_problem
 
@@ -352,14 +352,11 @@ def configuration_of(check: Check, controller: str,
     """The check's configuration with the requirements its rows must carry (default: its own
     requirement, if it judges one); validate gives every check on the same configuration the
     union of theirs, so they share episodes."""
-    (configuration,) = configurations([check.scenario], overrides=check.overrides,
-                                      sim=check.sim, controller=controller)
     if requirements is None:
         requirements = ((check.requirement, check.formula),) if check.requirement else ()
-    if not requirements:
-        return configuration
-    scenario = scenarios.with_requirements(configuration.scenario,
-                                           [f"{name}={formula}" for name, formula in
-                                            requirements])
-    return dataclasses.replace(configuration, scenario=scenario,
-                               config_hash=config_hash(scenario))
+    # As `--require NAME=FORMULA`: the replay command a row names carries them too.
+    (configuration,) = configurations([check.scenario], overrides=check.overrides,
+                                      sim=check.sim, controller=controller,
+                                      requires=[f"{name}={formula}"
+                                                for name, formula in requirements])
+    return configuration

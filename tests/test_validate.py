@@ -244,11 +244,13 @@ STEADY_BREEZE = "holds on in a steady breeze without an offset downwind"
 @pytest.mark.parametrize("controller", ["mpc", "mpc-offset-free"])
 def test_the_shipped_mpcs_pass_the_default_suite_but_for_the_breeze_the_seeds_cannot(
         controller):
-    """Every check of the shipped suite on 20 seeds (the suite's own use 30-100): the shipped
-    thresholds sit ~3 interval half-widths from the MPC's measured statistics even at 20. The
-    steady-breeze check is the offset-free MPC's: the seed's MPC ends ~1 m downwind, and at 20
-    seeds its median's interval (~+-0.25 m, sd 0.65 m) stays above the 0.75 m threshold."""
-    code = main(["validate", "--seeds", "20", "--quiet", "--json", "v.json",
+    """Every check of the shipped suite on 20 seeds, fixed-n (the suite's own use 30-100): the
+    shipped thresholds sit ~3 interval half-widths from the MPC's measured statistics even at
+    20. The steady-breeze check is the offset-free MPC's: the seed's MPC ends ~1 m downwind,
+    and at 20 seeds its median's interval (~+-0.25 m, sd 0.65 m) stays above the 0.75 m
+    threshold. (Sequential, on the suite's own seeds: tests/test_readme.py holds the README's
+    table.)"""
+    code = main(["validate", "--fixed", "--seeds", "20", "--quiet", "--json", "v.json",
                  "--controller", controller])
     data = json.loads(open("v.json").read())
     verdicts = {c["name"]: c["verdict"] for c in data["checks"]}

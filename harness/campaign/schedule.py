@@ -48,7 +48,7 @@ class CampaignResult:
       configurations: in campaign order.
       seeds: the seeds asked for.
       rows: the requested rows (without the paths), read back from disk.
-      summary: harness.stats.summarize of the rows (JSON-ready).
+      summary: harness.stats.summarize of the rows (JSON-ready); None if not asked for.
       episodes_run: episodes this call ran (the rest were on disk already).
       elapsed_s: wall time of this call.
       worker_deaths: chunks whose worker process died (their seeds were re-run once).
@@ -58,7 +58,7 @@ class CampaignResult:
     configurations: tuple[Configuration, ...]
     seeds: range
     rows: pa.Table
-    summary: dict
+    summary: dict | None
     episodes_run: int
     elapsed_s: float
     worker_deaths: int
@@ -122,7 +122,8 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
                  resume: bool = False, radius: float = SUCCESS_RADIUS,
                  progress: Progress | None = None, flush_rows: int = FLUSH_ROWS,
                  flush_seconds: float = FLUSH_SECONDS,
-                 allow_version_mix: bool = False, held: bool = False) -> CampaignResult:
+                 allow_version_mix: bool = False, held: bool = False,
+                 summarize: bool = True) -> CampaignResult:
     """Run every configuration on every seed; return the rows and their summary.
 
     Args:
@@ -136,6 +137,8 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
       allow_version_mix: resume a directory written by other code (the rows' code_version
         column says which wrote each).
       held: the caller holds `directory` already (harness.campaign.exclusive).
+      summarize: compute the summary (its bootstrap intervals are ~80 % of a resumed call's
+        cost); validate's rounds judge the rows themselves and pass False (summary: None).
 
     Raises:
       Interrupted: on Ctrl-C, after the finished rows are written.
@@ -152,7 +155,8 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
         with tempfile.TemporaryDirectory(prefix="campaign-") as scratch:
             return run_campaign(configs, seeds, directory=scratch, executor=executor,
                                 workers=workers, radius=radius, progress=progress,
-                                flush_rows=flush_rows, flush_seconds=flush_seconds)
+                                flush_rows=flush_rows, flush_seconds=flush_seconds,
+                                summarize=summarize)
     directory = Path(directory)
     with contextlib.ExitStack() as stack:
         if not held:
@@ -167,9 +171,11 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
         deaths = _execute(configs, seeds, done, executor, writer, progress)
     elapsed = time.perf_counter() - started
     rows = requested_rows(directory, configs, seeds)
-    summary = stats.summarize(rows, configs, seeds=seeds, radius=radius,
-                              episodes_run=writer.written, elapsed_s=elapsed)
-    summary |= reproducibility(rows, configs)
+    summary = None
+    if summarize:
+        summary = stats.summarize(rows, configs, seeds=seeds, radius=radius,
+                                  episodes_run=writer.written, elapsed_s=elapsed)
+        summary |= reproducibility(rows, configs)
     return CampaignResult(directory=directory, configurations=configs, seeds=seeds, rows=rows,
                           summary=summary, episodes_run=writer.written, elapsed_s=elapsed,
                           worker_deaths=deaths)

@@ -20,6 +20,13 @@ from harness.campaign import (
 )
 from harness.errors import SuiteError
 from harness.seeds import count_problem, seed_problem, seed_range
+from harness.validate.requirements import (
+    REQUIREMENT,
+    Requirement,
+    _check_unused,
+    _requirement_formula,
+    _requirements,
+)
 
 # The shipped suites are package data of harness (pyproject's package-data).
 SUITES_DIR = Path(__file__).resolve().parent.parent / "suites"
@@ -49,8 +56,10 @@ class Check:
       overrides: `KEY=VALUE` assignments, as scenarios.with_overrides takes them.
       controller: UNDER_TEST (the controller being validated) or a fixed
         controller name or MODULE:FACTORY (e.g. "open-loop" for the report's reference plan).
-      metric: a column of the campaign rows (METRICS).
-      statistic: one of STATISTICS. "rate" is the share of episodes with metric <= radius;
+      metric: a column of the campaign rows (METRICS), or "requirement:NAME": the robustness
+        of a suite's [[requirement]] or a shipped one (harness.requirements.shipped).
+      statistic: one of STATISTICS. "rate" is the share of episodes with metric <= radius
+        (of a requirement: the share satisfied, robustness >= 0);
         "paired" is the median over seeds of (this controller's metric - `against`'s).
       comparator, threshold: the claim is `statistic comparator threshold`.
       seeds: episodes (seeds first_seed .. first_seed + seeds - 1).
@@ -58,6 +67,9 @@ class Check:
       against: for "paired": the other controller, on the same scenario and seeds.
       hard: FAIL on any single episode beyond the threshold ("max" is always hard).
       sim: the plant, "mujoco" or "analytic".
+      bounds: [lo, hi] the metric always lies in; a "mean" is sequential only with them.
+      max_seeds: the sequential ceiling (None: 4 x seeds).
+      formula: for a requirement metric, its STL formula (resolved when the suite is loaded).
     """
 
     name: str
@@ -73,23 +85,36 @@ class Check:
     against: str | None = None
     hard: bool = False
     sim: str = "mujoco"
+    bounds: tuple[float, float] | None = None
+    max_seeds: int | None = None
+    formula: str | None = None
 
     @property
     def is_hard(self) -> bool:
         return self.hard or self.statistic == "max"
 
+    @property
+    def requirement(self) -> str | None:
+        """NAME of a `requirement:NAME` metric, else None."""
+        return self.metric[len(REQUIREMENT):] if self.metric.startswith(REQUIREMENT) else None
+
+    @property
+    def ceiling(self) -> int:
+        return 4 * self.seeds if self.max_seeds is None else self.max_seeds
+
 
 @dataclass(frozen=True)
 class Suite:
-    """Attributes: name (the file's stem), path, checks, first_seed."""
+    """Attributes: name (the file's stem), path, checks, first_seed, requirements."""
 
     name: str
     path: Path
     checks: tuple[Check, ...]
     first_seed: int = 0
+    requirements: tuple[Requirement, ...] = ()
 
 
-_FIELDS = {f.name for f in dataclasses.fields(Check)}
+_FIELDS = {f.name for f in dataclasses.fields(Check)} - {"formula"}
 _REQUIRED = ("name", "scenario", "metric", "statistic", "comparator", "threshold", "seeds")
 
 
@@ -110,10 +135,11 @@ def load_suite(path: str | Path | None = None) -> Suite:
     except tomllib.TOMLDecodeError as error:
         raise SuiteError(f"suite {path}: not valid TOML: {error}") from None
     defaults = data.get("defaults", {})
-    unknown = set(data) - {"defaults", "check"}
+    unknown = set(data) - {"defaults", "check", "requirement"}
     if unknown:
         raise SuiteError(f"suite {path}: unknown table(s) {', '.join(sorted(unknown))}; a "
-                         f"suite has [defaults] and [[check]]")
+                         f"suite has [defaults], [[requirement]] and [[check]]")
+    requirements = _requirements(path, data.get("requirement", []))
     if not isinstance(defaults, dict) or set(defaults) - (_FIELDS | {"first_seed"}):
         raise SuiteError(f"suite {path}: [defaults] may set {', '.join(sorted(_FIELDS))}, "
                          f"first_seed")
@@ -130,7 +156,7 @@ def load_suite(path: str | Path | None = None) -> Suite:
             raise SuiteError(f"suite {path}: check #{index + 1}: expected a [[check]] table, "
                              f"got {_short(entry)}")
         label = f"suite {path}: check {_short(entry.get('name', f'#{index + 1}'))}"
-        check = _check(label, {**defaults, **entry})
+        check = _check(label, {**defaults, **entry}, requirements)
         if check.seeds > MAX_EPISODES:
             raise SuiteError(f"{label}: field 'seeds': {check.seeds:.3g} is over the limit of "
                              f"{MAX_EPISODES} episodes a campaign holds")
@@ -143,10 +169,32 @@ def load_suite(path: str | Path | None = None) -> Suite:
             raise SuiteError(f"{label}: the name is used twice")
         names.add(check.name)
         checks.append(check)
-    return Suite(name=path.stem, path=path, checks=tuple(checks), first_seed=first_seed)
+    _check_unused(path, requirements, checks)
+    return Suite(name=path.stem, path=path, checks=tuple(checks), first_seed=first_seed,
+                 requirements=tuple(requirements.values()))
 
 
-def _check(label: str, entry: dict[str, Any]) -> Check:
+def _sequential_fields(label: str, entry: dict[str, Any]) -> dict[str, Any]:
+    """bounds and max_seeds, checked."""
+    out: dict[str, Any] = {}
+    bounds = entry.get("bounds")
+    if bounds is not None:
+        if not (isinstance(bounds, list) and len(bounds) == 2
+                and all(isinstance(b, (int, float)) and not isinstance(b, bool)
+                        and math.isfinite(b) for b in bounds) and bounds[0] < bounds[1]):
+            raise SuiteError(f"{label}: field 'bounds': expected [lo, hi] with lo < hi, got "
+                             f"{bounds!r}")
+        out["bounds"] = (float(bounds[0]), float(bounds[1]))
+    max_seeds = entry.get("max_seeds")
+    if max_seeds is not None:
+        if count_problem(max_seeds) is not None:
+            raise SuiteError(f"{label}: field 'max_seeds': expected an integer >= 1, got "
+                             f"{max_seeds!r}")
+        out["max_seeds"] = max_seeds
+    return out
+
+
+def _check(label: str, entry: dict[str, Any], requirements: dict[str, Requirement]) -> Check:
     unknown = set(entry) - _FIELDS
     if unknown:
         raise SuiteError(f"{label}: unknown field {sorted(unknown)[0]!r}; fields: "
@@ -157,9 +205,10 @@ def _check(label: str, entry: dict[str, Any]) -> Check:
     if entry["scenario"] not in scenarios.names():
         raise SuiteError(f"{label}: field 'scenario': unknown scenario {entry['scenario']!r}; "
                          f"known: {', '.join(scenarios.names())}")
-    if entry["metric"] not in METRICS:
+    if not isinstance(entry["metric"], str) or (entry["metric"] not in METRICS
+                                                and not entry["metric"].startswith(REQUIREMENT)):
         raise SuiteError(f"{label}: field 'metric': unknown metric {entry['metric']!r}; "
-                         f"known: {', '.join(METRICS)}")
+                         f"known: {', '.join(METRICS)}, requirement:NAME")
     if entry["statistic"] not in STATISTICS:
         raise SuiteError(f"{label}: field 'statistic': {entry['statistic']!r} is not one of "
                          f"{', '.join(STATISTICS)}")
@@ -175,7 +224,10 @@ def _check(label: str, entry: dict[str, Any]) -> Check:
     if not str(entry["name"]).strip():
         raise SuiteError(f"{label}: field 'name': a check needs a name (what it claims)")
     radius = entry.get("radius")
-    if entry["statistic"] == "rate" and not (_finite_number(radius) and radius > 0):
+    is_requirement = entry["metric"].startswith(REQUIREMENT)
+    formula = _requirement_formula(label, entry, requirements) if is_requirement else None
+    if entry["statistic"] == "rate" and not is_requirement and not (_finite_number(radius)
+                                                                    and radius > 0):
         raise SuiteError(f"{label}: field 'radius': statistic 'rate' needs a radius in m > 0, "
                          f"got {_short(radius)}")
     if not isinstance(entry.get("hard", False), bool):
@@ -200,7 +252,8 @@ def _check(label: str, entry: dict[str, Any]) -> Check:
                   threshold=float(threshold), seeds=seeds, overrides=tuple(overrides),
                   controller=str(entry.get("controller", UNDER_TEST)),
                   radius=None if entry.get("radius") is None else float(entry["radius"]),
-                  against=entry.get("against"), hard=bool(entry.get("hard", False)), sim=sim)
+                  against=entry.get("against"), hard=bool(entry.get("hard", False)), sim=sim,
+                  formula=formula, **_sequential_fields(label, entry))
     try:  # the overrides and controllers must resolve now, before any episode runs
         for controller in controllers_of(check, DEFAULT_CONTROLLER):
             check_budgets([configuration_of(check, controller)])  # fits, as run requires
@@ -258,7 +311,16 @@ def controllers_of(check: Check, under_test: str) -> list[str]:
     return [own]
 
 
-def configuration_of(check: Check, controller: str) -> Configuration:
+def configuration_of(check: Check, controller: str,
+                     requirements: tuple[tuple[str, str], ...] | None = None) -> Configuration:
+    """The check's configuration with the requirements its rows must carry (default: its own
+    requirement, if it judges one); validate gives every check on the same configuration the
+    union of theirs, so they share episodes."""
+    if requirements is None:
+        requirements = ((check.requirement, check.formula),) if check.requirement else ()
+    # As `--require NAME=FORMULA`: the replay command a row names carries them too.
     (configuration,) = configurations([check.scenario], overrides=check.overrides,
-                                      sim=check.sim, controller=controller)
+                                      sim=check.sim, controller=controller,
+                                      requires=[f"{name}={formula}"
+                                                for name, formula in requirements])
     return configuration

@@ -8,6 +8,7 @@ code 2, never a traceback.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 import numpy as np
@@ -332,3 +333,19 @@ def main(argv: list[str] | None = None) -> int:
                       file=sys.stderr)
                 return code
         raise
+
+
+def entry() -> None:
+    """`python -m harness` and the `freeflyer` script: main(), then the exit.
+
+    An interrupted campaign abandoned its process pool (its workers killed mid-chunk, what
+    finished already written): the interpreter's exit would then join the pool's manager
+    thread, which can wait forever on a pipe no worker writes to again (seen under load on a
+    second Ctrl-C). Then nothing is left to flush but the standard streams.
+    """
+    code = main()
+    if code == INTERRUPTED:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)

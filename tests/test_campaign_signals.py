@@ -81,7 +81,11 @@ def test_ctrl_c_writes_what_finished_then_stops_and_leaves_no_process(presses, t
     for _ in range(presses):
         os.killpg(process.pid, signal.SIGINT)  # as a terminal sends it: to the group
         time.sleep(0.05)
-    code = process.wait(timeout=20)
+    try:
+        code = process.wait(timeout=20)
+    finally:  # a campaign that did not stop must not outlive its test
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
     stopped = time.monotonic() - pressed
     # A second Ctrl-C may land anywhere, the interpreter's exit included: it then ends by the
     # signal itself (-SIGINT), as Python does for an interrupt nothing handled.

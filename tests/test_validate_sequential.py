@@ -372,3 +372,31 @@ def test_a_ceiling_below_what_a_quantile_needs_to_pass_is_refused_before_any_epi
 
     (check,) = load_suite(path).checks
     assert ceiling_problem(check, needed) is None
+
+
+def test_a_verdict_says_when_its_rows_did_not_reproduce(tmp_path, monkeypatch):
+    """A controller that keeps state across reset (tests/user_controllers.py:make_jittery):
+    the campaign's re-run seeds do not reproduce, and the verdict's reason says so."""
+    import sys
+
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))
+    sys.modules.pop("user_controllers", None)
+    suite = tmp_path / "s.toml"
+    suite.write_text("""
+[[check]]
+name = "holds on"
+scenario = "mpc-wind"
+sim = "analytic"
+metric = "final_position_error"
+statistic = "median"
+comparator = "<="
+threshold = 100.0
+seeds = 20
+""")
+    from harness.validate import load_suite, validate
+
+    report = validate(load_suite(suite), controller="user_controllers:make_jittery",
+                      workers=1, fixed=True)
+    assert "did not reproduce on a fresh controller" in report.verdicts[0].reason
+    plain = validate(load_suite(suite), controller="mpc", workers=1, fixed=True)
+    assert "did not reproduce" not in plain.verdicts[0].reason

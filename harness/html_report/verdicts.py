@@ -61,7 +61,10 @@ def write_validate_report(directory: str | os.PathLike, report, *,
                 zip(report.verdicts, judged, strict=True), start=1):
             check = verdict.check
             anchor = f"check-{index:02d}"
-            _, values = judged_values(report.rows, own, seeds, check.metric, other)
+            # A requirement's robustness is its req_NAME column (what the check judged).
+            metric = (check.metric if check.requirement is None else
+                      f"req_{check.requirement}")
+            _, values = judged_values(report.rows, own, seeds, metric, other)
             figure = f"{FIGURES}/{anchor}.png"
             write_verdict_figure(root / figure, verdict, values)
             rows.append([f'<a href="#{anchor}">{_e(check.name)}</a>', _e(check.scenario),
@@ -86,10 +89,12 @@ def write_validate_report(directory: str | os.PathLike, report, *,
         head = (f"<p>{_e(report.controller)}: <b>{counts['PASS']} passed, {counts['FAIL']} "
                 f"failed, {counts['INCONCLUSIVE']} inconclusive</b> ({report.episodes} episodes "
                 f"run, {report.elapsed_s:.0f} s); suite <code>{_e(report.suite.path)}</code>. "
-                f"Each claim is judged on its statistic's 95 % interval: PASS when the whole "
-                f"interval is on the good side of the threshold, FAIL when it is wholly on the "
-                f"bad side, INCONCLUSIVE otherwise.</p>")
-        table = _table(["check", "scenario", "controller", "statistic [95 % CI]", "threshold",
+                f"Each claim is judged on its statistic's 95 % interval (an anytime-valid "
+                f"confidence sequence, or with --fixed a fixed-n confidence interval): PASS "
+                f"when the whole interval is on the good side of the threshold, FAIL when it is "
+                f"wholly on the bad side, INCONCLUSIVE otherwise.</p>")
+        table = _table(["check", "scenario", "controller", "statistic [95 % interval]",
+                        "threshold",
                         "episodes", "verdict"], rows, table_id="verdicts",
                        classes=[VERDICT_CLASS[v.verdict] for v in report.verdicts],
                        numeric={5})

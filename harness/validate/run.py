@@ -4,12 +4,14 @@ judged on its fixed-n interval."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.compute as pc
 
-from harness.campaign import Configuration, open_executor, run_campaign
+from harness.campaign import REPLAYED, Configuration, open_executor, run_campaign
 from harness.seeds import seed_range
 from harness.validate.report import Report
 from harness.validate.suite import (
@@ -64,10 +66,10 @@ def validate(suite: Suite, *, controller: str = DEFAULT_CONTROLLER, seeds: int |
     if not fixed:
         from harness.validate.rounds import validate_sequential
 
-        return validate_sequential(suite, plan(suite, controller), controller=controller,
-                                   seeds=seeds, workers=workers, dask=dask,
-                                   directory=directory, progress=progress,
-                                   max_seeds=max_seeds, round_size=round_size)
+        return flag_unreproduced(validate_sequential(
+            suite, plan(suite, controller), controller=controller, seeds=seeds,
+            workers=workers, dask=dask, directory=directory, progress=progress,
+            max_seeds=max_seeds, round_size=round_size))
     started = time.perf_counter()
     checks = []  # (check, its configuration, the paired one or None, seeds)
     for check, own, other in plan(suite, controller):
@@ -98,7 +100,33 @@ def validate(suite: Suite, *, controller: str = DEFAULT_CONTROLLER, seeds: int |
             episodes += result.episodes_run
     table = pa.concat_tables(tables, promote_options="permissive")
     verdicts = tuple(judge(check, table, own, span, other) for check, own, other, span in checks)
-    return Report(suite=suite, controller=controller, verdicts=verdicts,
-                  elapsed_s=time.perf_counter() - started, episodes=episodes, fixed=True,
-                  fixed_episodes=episodes, rows=table,
-                  judged=tuple((own, other, span) for _, own, other, span in checks))
+    return flag_unreproduced(Report(
+        suite=suite, controller=controller, verdicts=verdicts,
+        elapsed_s=time.perf_counter() - started, episodes=episodes, fixed=True,
+        fixed_episodes=episodes, rows=table,
+        judged=tuple((own, other, span) for _, own, other, span in checks)))
+
+
+def flag_unreproduced(report: Report) -> Report:
+    """Say, in each verdict's reason, when rows it was judged on did not reproduce on a fresh
+    controller (the campaign re-runs one seed per chunk, column `replayed` = 0): the verdict
+    stands on the rows there are, but their replay commands may not show what was judged."""
+    rows = report.rows
+    if rows is None or REPLAYED not in rows.column_names:
+        return report
+    flagged = []
+    for verdict, (own, other, _) in zip(report.verdicts, report.judged, strict=True):
+        bad = []
+        for configuration in (own, other):
+            if configuration is None:
+                continue
+            mask = pc.and_(pc.equal(rows.column("config_hash"), configuration.config_hash),
+                           pc.equal(rows.column(REPLAYED), 0.0))
+            bad += rows.filter(mask).column("seed").to_pylist()
+        if bad:
+            verdict = dataclasses.replace(
+                verdict, reason=f"{verdict.reason}; WARNING: {len(bad)} re-run seed(s) did not "
+                                f"reproduce on a fresh controller (seeds {sorted(bad)[:5]}): "
+                                f"the controller keeps state across reset or is not seeded")
+        flagged.append(verdict)
+    return dataclasses.replace(report, verdicts=tuple(flagged))

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -205,9 +206,10 @@ def read_weather(path: str | Path) -> WeatherFile:
             arrays = {name: np.array(data[name]) for name in data.files}
     except FileNotFoundError:
         raise WeatherError(f"--weather {path}: no such file") from None
-    except (OSError, ValueError, EOFError) as error:
-        raise WeatherError(f"--weather {path}: not a weather file (.npz written by falsify or "
-                           f"run): {' '.join(str(error).split())}") from None
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as error:
+        # (a text file reads as "pickled data" to numpy: say what it is not, not why)
+        raise WeatherError(f"--weather {path}: not a weather file (an .npz written by "
+                           f"falsify): {type(error).__name__}") from None
     try:
         meta = json.loads(str(arrays.pop("meta")))
         if meta["format"] != WEATHER_FORMAT:

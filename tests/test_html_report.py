@@ -416,3 +416,17 @@ def test_view_of_one_recording_serves_it_alone(validated, tmp_path):
         assert _get(recording).status == 200
         assert _get(f"http://127.0.0.1:{site.port}/../report.json").status == 404
         assert _get(f"http://127.0.0.1:{site.port}/index.html").status == 302
+
+
+def test_a_directory_with_a_foreign_report_json_is_refused_not_replaced(tmp_path):
+    """Only a report of ours (its report.json names the generator) is replaced: a directory
+    that merely holds a file called report.json keeps every file."""
+    from harness.html_report import check_target
+
+    trap = tmp_path / "trap"
+    trap.mkdir()
+    (trap / "report.json").write_text('{"my": "data"}')
+    (trap / "thesis.tex").write_text("precious")
+    with pytest.raises(ValueError, match="trap"):
+        check_target(trap)
+    assert (trap / "thesis.tex").read_text() == "precious"

@@ -47,6 +47,8 @@ FORMULAS = [
     "eventually (px >= 2)",
     "always[2,7] (dist <= 1)",
     "eventually[0,5] (px - 2 * py >= 0.5)",
+    "always (px + py <= 3)",
+    "always (abs(px) + abs(py) * 2 <= 5)",
     "always[3,3] (abs(vx) <= 1)",
     "always[0,4] eventually[1,3] (dist <= 0.5)",
     "eventually[2,6] always[0,2] (py <= 1)",
@@ -151,6 +153,7 @@ def test_evaluation_keeps_no_state_between_episodes():
     ("always[0,4] eventually[0,1.2] (dist <= 1)", "reach 5.2 s ahead"),
     ("always[0,0.0005] (dist <= 1)", "not a whole number of physics steps"),
     ("always[2,1] (dist <= 1)", "is empty"),
+    ("always[-1,2] (dist <= 1)", "starts before t"),
     ("once[0,1] (dist <= 1)", "does not monitor"),
     ("", "empty"),
 ])
@@ -163,7 +166,8 @@ def test_bad_formulas_are_one_line_naming_the_requirement(formula, words):
 
 def test_bad_require_specs():
     for spec, words in (("nosuch", "shipped requirements: bound, arrives, wall"),
-                        ("=dist <= 1", "no name"), ("2x=dist <= 1", "a name is letters")):
+                        ("=dist <= 1", "no name"), ("2x=dist <= 1", "a name is letters"),
+                        ("always (dist <= 10)", r"a name first \(e.g. near=always")):
         with pytest.raises(ValueError, match=words):
             scenarios.with_requirements(scenarios.get("mpc-wind"), [spec])
     with pytest.raises(ValueError, match="given twice"):

@@ -32,7 +32,8 @@ def test_falsify_reports_a_failure_that_replays(capsys, tmp_path):
     assert code == 1, out
     data = json.loads((tmp_path / "found.json").read_text())
     assert set(data) == {"scenario", "fails", "found", "beta", "first_order_probability",
-                         "metric", "episodes", "method", "weather", "replay", "elapsed_s"}
+                         "metric", "episodes", "method", "weather", "replay", "elapsed_s",
+                         "converged"}
     assert data["found"] and data["beta"] == pytest.approx(30 / SIGMA, rel=0.02)
     assert data["metric"]["final_position_error"] > 30 and data["episodes"] <= 300
     assert (tmp_path / "found" / "failure.rrd").is_file()
@@ -111,3 +112,37 @@ def test_a_mixed_units_requirement_warns_once(capsys):
                          "--require", "m=always (dist <= 9) and always (speed <= 9)")
     assert code == 0 and err.count("combines margins in m, m/s") == 1
     assert "requirement m" in out and "holds, robustness" in out
+
+
+def test_a_search_refuses_an_out_with_files_and_a_json_among_its_own(capsys, tmp_path):
+    (tmp_path / "used").mkdir()
+    (tmp_path / "used" / "weather.npz").write_bytes(b"earlier")
+    code, _, err = run(capsys, "falsify", "lqr-wind", "--sim", "analytic", "--fails",
+                       "final_position_error > 30", "--out", "used")
+    assert code == 2 and "not empty" in err and (tmp_path / "used" / "weather.npz"
+                                                 ).read_bytes() == b"earlier"
+    code, _, err = run(capsys, "estimate", "lqr-wind", "--sim", "analytic", "--fails",
+                       "final_position_error > 30", "--out", "fresh", "--json",
+                       "fresh/results.parquet/part-00000.parquet")
+    assert code == 2 and "inside --out" in err
+
+
+def test_an_unconverged_search_says_beta_is_only_a_bound(capsys, tmp_path):
+    """At 150 episodes the MPC's design point (beta 2.14, ~1 000 episodes) is not reached:
+    the failing point found is reported as what it is."""
+    code, out, _ = run(capsys, "falsify", "mpc-wind", "--sim", "analytic", "--fails",
+                       "final_position_error > 3", "--budget", "150", "--quiet", "--out", "f",
+                       "--json", "f.json")
+    data = json.loads((tmp_path / "f.json").read_text())
+    assert code == 1 and data["found"] and data["converged"] is False
+    assert "NOT CONVERGED" in out and data["beta"] > 2.14
+
+
+def test_a_margin_flat_at_the_start_is_probed_further_out(capsys, tmp_path):
+    """The wall's robustness is held at +1 by py = 0 at t = 0 for every small wind, so the
+    first gradient is zero; a failure exists (7 % of seeds cross y = -1) and is found."""
+    code, out, _ = run(capsys, "falsify", "mpc-wind", "--sim", "analytic", "--require",
+                       "wall", "--fails", "requirement:wall", "--budget", "400", "--quiet",
+                       "--out", "w")
+    assert code == 1, out
+    assert "requirement:wall = -" in out

@@ -122,7 +122,7 @@ def check_target(directory: str | os.PathLike, *, label: str = "--html") -> Path
             busy = any(path.iterdir())
         except OSError as error:
             raise OutputError(f"cannot write {label} {path}: {error.strerror}") from None
-        if busy and not (path / MARKER).is_file():
+        if busy and not _is_report(path):
             raise OutputError(f"{label} {path} is a directory with other files in it (no "
                               f"{MARKER}); give a new or empty directory, or an earlier "
                               f"report to replace")
@@ -138,6 +138,15 @@ def check_target(directory: str | os.PathLike, *, label: str = "--html") -> Path
     except OSError as error:
         raise OutputError(f"cannot write {label} {path}: {error.strerror or error}") from None
     return path
+
+
+def _is_report(path: Path) -> bool:
+    """An earlier report of ours: its report.json says it was written by this generator (a
+    file of that name alone, written by anyone, is not enough to replace the directory)."""
+    try:
+        return json.loads((path / MARKER).read_text()).get("generator") == GENERATOR
+    except (OSError, ValueError, AttributeError):
+        return False
 
 
 @contextlib.contextmanager

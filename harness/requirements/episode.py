@@ -8,7 +8,7 @@ import math
 import numpy as np
 
 from harness.requirements.evaluate import robustness
-from harness.requirements.formula import Compiled, RequirementError, compile_requirement
+from harness.requirements.formula import NAME, Compiled, RequirementError, compile_requirement
 
 
 def signals(episode, task, *, mass: float) -> dict[str, np.ndarray]:
@@ -88,6 +88,10 @@ def parse_require(text: str, scenario) -> tuple[str, str]:
         return name, known[name]
     if not name:
         raise RequirementError(f"--require {text!r}: no name before '='; give NAME=FORMULA")
+    if not NAME.match(name) and any(c in name for c in "<>!()[ "):
+        # The '=' found is a comparison's (`always (dist <= 1)`): the name is missing.
+        raise RequirementError(f"--require {text!r}: give NAME=FORMULA, a name first (e.g. "
+                               f"near={text.strip()})")
     return name, formula.strip()
 
 

@@ -201,7 +201,9 @@ def _convert(node, label: str, formula: str, timestep: float):
     if kind == "Constant":
         return Const(float(node.val))
     if kind in _ARITH:
-        return Arith(_ARITH[kind], tuple(down(c) for c in children))
+        # rtamt 0.4's Addition node lists its operands twice: take the arity's worth.
+        arity = 1 if kind in ("Abs", "Sqrt", "Exp") else 2
+        return Arith(_ARITH[kind], tuple(down(c) for c in children[:arity]))
     if kind == "Predicate":
         return Compare(_COMPARE[node.operator.name], down(children[0]), down(children[1]))
     if kind in _LOGIC:
@@ -232,6 +234,10 @@ def _window(node, label: str, timestep: float) -> tuple[int, int]:
                                    f"{node.name!r} is not a whole number of physics steps of "
                                    f"{timestep:g} s")
         out.append(int(round(samples)))
+    if out[0] < 0:
+        raise RequirementError(f"{label}: interval [{out[0] * timestep:g}, "
+                               f"{out[1] * timestep:g}] in {node.name!r} starts before t: "
+                               f"future operators look ahead, 0 <= a <= b")
     if out[0] > out[1]:
         raise RequirementError(f"{label}: interval [{out[0] * timestep:g}, "
                                f"{out[1] * timestep:g}] in {node.name!r} is empty (a > b)")

@@ -8,12 +8,16 @@ found none within the budget; `estimate` exits 0.
 
 from __future__ import annotations
 
+import hashlib
+import json
+import os
 import shlex
 import sys
 import time
 from pathlib import Path
 
 from harness import scenarios
+from harness.campaign import MAX_EPISODES, MAX_SEED
 from harness.disturbance import fit_weather, layout, read_weather, write_weather
 from harness.files import check_writable, json_text, make_directory, write_text
 from harness.search.failure import Failure, parse_fails
@@ -48,7 +52,8 @@ def _replay_words(name, overrides, sim, controller, requires) -> list[str]:
     return words
 
 
-def _prepared(configuration, failure: Failure, budget: int, workers: int | None):
+def _prepared(configuration, failure: Failure, budget: int, workers: int | None,
+              seed: int = 0):
     from controllers.trajectory import TrajectoryError
     from harness.experiment import prepare
 
@@ -56,6 +61,11 @@ def _prepared(configuration, failure: Failure, budget: int, workers: int | None)
         raise ValueError(f"--budget must be an integer >= 1 (episodes), got {budget!r}")
     if workers is not None and workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
+    if not 0 <= seed <= MAX_SEED:  # OpenTURNS' and numpy's generators take 64-bit seeds
+        raise ValueError(f"--seed must be an integer from 0 to {MAX_SEED}, got {seed}")
+    if budget > MAX_EPISODES:
+        raise ValueError(f"--budget {budget} is over the limit of {MAX_EPISODES} episodes a "
+                         f"search holds (a campaign's too)")
     for text in _warnings(configuration.scenario):
         print(f"{PROG}: warning: {text}", file=sys.stderr)
     try:
@@ -70,11 +80,39 @@ def _warnings(scenario) -> list[str]:
     return [c.warning for c in compile_all(scenario) if c.warning]
 
 
-def _directory(out: str | None, kind: str, name: str) -> Path:
+def _directory(out: str | None, kind: str, name: str, words: list[str]) -> Path:
+    """--out, or recordings/search/<kind>-<scenario>-<hash of the command>; refused when it
+    holds anything already (another search's rows or weather would be mixed in or shown as
+    this one's)."""
     if out is not None and not out.strip():
         raise ValueError("--out: an empty path names no directory")
-    directory = Path(out) if out else SEARCH_DIR / f"{kind}-{name}"
+    digest = hashlib.sha256(json.dumps(words).encode()).hexdigest()[:6]
+    directory = Path(out) if out else SEARCH_DIR / f"{kind}-{name}-{digest}"
+    if directory.is_dir() and any(directory.iterdir()):
+        raise ValueError(f"--out {directory} is not empty (an earlier search's files are "
+                         f"there); choose another --out or remove it")
     return make_directory(directory, label="--out", parents=True)
+
+
+def _outside(json_path: str | None, directory: Path) -> None:
+    """--json may not name a file of the search's own directory (its weather file, its
+    recording, its dataset's parts)."""
+    if json_path is None or str(json_path).startswith("/dev/"):
+        return
+    target, home = Path(os.path.realpath(json_path)), Path(os.path.realpath(directory))
+    if target == home or home in target.parents:
+        raise ValueError(f"--json {json_path} is inside --out {directory}, where the search "
+                         f"writes its own files; put it elsewhere")
+    check_writable(json_path, label="--json")
+
+
+def _say(lines: list[str], data: dict, json_path: str | None) -> None:
+    """The summary, then the JSON: flushed in that order, so that --json /dev/stdout (a
+    stream shared with the summary) gets the two one after the other, never interleaved."""
+    print("\n".join(lines), flush=True)
+    if json_path:
+        write_text(json_path, json_text(data, number_rows=True), label="--json")
+        print(f"  wrote {json_path}", flush=True)
 
 
 def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller=None,
@@ -87,13 +125,13 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
     configuration = _configuration(name, overrides, sim, controller, requires)
     scenario = configuration.scenario
     failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
-    _prepared(configuration, failure, budget, workers)
-    directory = _directory(out, "falsify", name)
+    _prepared(configuration, failure, budget, workers, seed)
+    replay_words = _replay_words(name, overrides, sim, controller, requires)
+    directory = _directory(out, "falsify", name, [*replay_words, fails, budget, seed])
     weather_path = check_writable(directory / WEATHER, label="the weather file")
     recording_path = check_writable(directory / RECORDING, label="the recording") if record \
         else None
-    if json_path:
-        check_writable(json_path, label="--json")
+    _outside(json_path, directory)
     shape = layout(scenario)
     if not quiet:
         print(f"falsify {name}: {fails!r} on {scenario.sim.plant} ({scenario.controller}), "
@@ -105,10 +143,10 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
         evaluator = Evaluator(configuration, failure, executor, budget=budget)
         found = falsify(evaluator, seed=seed)
     elapsed = time.perf_counter() - started
-    replay_words = _replay_words(name, overrides, sim, controller, requires)
     data = {"scenario": name, "fails": fails, "found": False, "beta": None,
             "first_order_probability": None, "metric": None, "episodes": found.episodes,
-            "method": found.method, "weather": None, "replay": None, "elapsed_s": elapsed}
+            "method": found.method, "weather": None, "replay": None, "elapsed_s": elapsed,
+            "converged": found.converged}
     lines = [f"falsify {name}: {fails}"]
     code = 0
     if found.found:
@@ -125,7 +163,11 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
                         replay=replay)
             lines += [
                 f"  FOUND: the most likely failing weather is beta = {found.beta:.4g} standard "
-                f"deviations from the nominal one (||z|| over the normals that move it)",
+                f"deviations from the nominal one (||z|| over the normals that move it)"
+                if found.converged else
+                f"  FOUND a failing weather at ||z|| = {found.beta:.4g}: NOT CONVERGED "
+                f"({found.searched}), so the most likely failure's beta is at most this; "
+                f"raise --budget for the design point",
                 f"  {failure.metric} = {_number(value)} on that episode (replayed from the "
                 f"weather file: it fails the same way)",
                 f"  first-order probability Phi(-beta) = {found.first_order_probability:.3g} "
@@ -143,10 +185,7 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
     if data["found"]:
         written = [str(weather_path)] + ([str(recording_path)] if recording_path else [])
         lines += [f"  wrote {', '.join(written)}", f"  replay: {data['replay']}"]
-    if json_path:
-        write_text(json_path, json_text(data, number_rows=True), label="--json")
-        lines.append(f"  wrote {json_path}")
-    print("\n".join(lines))
+    _say(lines, data, json_path)
     return code
 
 
@@ -182,15 +221,17 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
     configuration = _configuration(name, overrides, sim, controller, requires)
     scenario = configuration.scenario
     failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
-    _prepared(configuration, failure, budget, workers)
+    _prepared(configuration, failure, budget, workers, seed)
     if level_size is not None and not (isinstance(level_size, int) and 2 <= level_size
-                                       <= budget):
-        raise ValueError(f"--level-size must be an integer from 2 to --budget ({budget}), got "
+                                       <= budget // 2):
+        raise ValueError(f"--level-size must be an integer from 2 to --budget / 2 "
+                         f"({budget // 2}: subset sampling needs two levels at least), got "
                          f"{level_size!r}")
-    directory = _directory(out, "estimate", name)
+    words = _replay_words(name, overrides, sim, controller, requires)
+    directory = _directory(out, "estimate", name,
+                           [*words, fails, budget, method, seed, level_size])
+    _outside(json_path, directory)
     parts = PartFiles(directory / "results.parquet")
-    if json_path:
-        check_writable(json_path, label="--json")
     shape = layout(scenario)
     if not quiet:
         print(f"estimate {name}: P({fails}) on {scenario.sim.plant} ({scenario.controller}) by "
@@ -202,24 +243,25 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
                               on_rows=parts.write)
         found = estimate(evaluator, method=method, seed=seed, level_size=level_size)
     elapsed = time.perf_counter() - started
-    data = {"scenario": name, "fails": fails, "probability": found.probability,
-            "ci": list(found.ci), "cov": found.cov, "episodes": found.episodes,
-            "failures_seen": found.failures_seen, "method": found.method,
-            "reached": found.reached, "elapsed_s": elapsed}
+    data = {"scenario": name, "fails": fails,
+            "probability": found.probability if found.reached else None,
+            "ci": list(found.ci) if found.reached else None, "cov": found.cov,
+            "episodes": found.episodes, "failures_seen": found.failures_seen,
+            "method": found.method, "reached": found.reached,
+            "upper_bound": None if found.reached else found.probability,
+            "elapsed_s": elapsed}
     if found.reached:
         head = (f"  P = {found.probability:.3g}, 95 % interval [{found.ci[0]:.3g}, "
                 f"{found.ci[1]:.3g}]" + ("" if found.cov is None else
                                           f", coefficient of variation {found.cov:.2f}"))
     else:
-        head = (f"  P < {found.probability:.3g}: the budget's {len(found.levels) or 'all'} "
-                f"levels did not reach the failure domain (raise --budget)")
+        head = (f"  P < {found.probability:.3g} (not an estimate: the levels the budget holds "
+                f"did not reach the failure domain; the failures below were drawn "
+                f"conditionally, not by frequency; raise --budget)")
     lines = [f"estimate {name}: P({fails})", head,
              f"  {found.episodes} episodes, {found.failures_seen} failed, {elapsed:.1f} s; "
              f"{found.method}", f"  wrote {parts.directory}"]
-    if json_path:
-        write_text(json_path, json_text(data, number_rows=True), label="--json")
-        lines.append(f"  wrote {json_path}")
-    print("\n".join(lines))
+    _say(lines, data, json_path)
     return 0
 
 

@@ -149,6 +149,16 @@ def _subset(evaluator: Evaluator, seed: int, level_size: int) -> Estimate:
     # otherwise the run stopped at the minimum probability the budget allows.
     if not thresholds or thresholds[-1] > 0 or p == 0:
         return _unreached(evaluator, seen[0], method, p0, len(thresholds), thresholds)
+    if len(thresholds) == 1:
+        # Reached at the first level: that level is plain Monte Carlo (OpenTURNS then reports
+        # a coefficient of variation of -1 when every sample failed): Wilson's interval.
+        n, k = evaluator.episodes, seen[0]
+        interval = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        return Estimate(probability=k / n, ci=(float(interval.low), float(interval.high)),
+                        cov=math.sqrt((1 - k / n) / k) if k else None, episodes=n,
+                        failures_seen=k,
+                        method=f"{method} (reached at the first level: plain Monte Carlo)",
+                        levels=thresholds)
     cov = float(result.getCoefficientOfVariation())
     # The estimator is a product of level fractions: its error is closer to log-normal than
     # normal, and a log-normal interval stays positive.

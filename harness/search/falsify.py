@@ -42,6 +42,8 @@ class Falsification:
       episodes: episodes spent; iterations: gradient iterations.
       method: what searched; searched: what was searched, in words (for "none found").
       history: (episodes, ||y||, g) after each iteration.
+      converged: the iteration settled on the boundary (y is the design point); False: the
+        budget or a flat margin stopped it, and beta only bounds the design point's from above.
     """
 
     found: bool
@@ -53,6 +55,7 @@ class Falsification:
     method: str
     searched: str
     history: tuple = field(default_factory=tuple)
+    converged: bool = True
 
     @property
     def first_order_probability(self) -> float | None:
@@ -108,6 +111,8 @@ def falsify(evaluator: Evaluator, *, seed: int = 0) -> Falsification:
     searched = ""
     history = []
     iterations = 0
+    converged = False
+    probed = False
     try:
         g_nominal = float(evaluate(np.zeros(m))[0])
         if failure.fails(g_nominal):
@@ -122,15 +127,31 @@ def falsify(evaluator: Evaluator, *, seed: int = 0) -> Falsification:
         g = float(evaluate(u)[0])
         while True:
             if evaluator.left < m + 2:
-                searched = "the budget ran out before the search converged"
+                searched = (f"the budget ran out before the search converged (a gradient "
+                            f"costs {m + 1} episodes; {evaluator.left} were left)")
                 break
             gradient = (evaluate(u + STEP * np.eye(m)) - g) / STEP
             iterations += 1
             size = float(np.linalg.norm(gradient))
             if size == 0.0 or not math.isfinite(size):
-                searched = (f"the margin does not move along any of the {m} directions "
-                            f"searched (at ||z|| = {np.linalg.norm(u):.3g})")
-                break
+                # A margin flat around the start (a min over time held at t = 0, a saturated
+                # metric): look further out once, and go on from the lowest point found.
+                restart = None
+                if not probed and evaluator.left >= PROBES:
+                    restart = _probe(evaluate, m, rng, g)
+                    probed = True
+                if restart is None:
+                    searched = (f"the margin does not move along any of the {m} directions "
+                                f"searched (at ||z|| = {np.linalg.norm(u):.3g})"
+                                + (f", nor at {PROBES} random points of ||z|| = 2, 3 and 4"
+                                   if probed else ""))
+                    break
+                u, g = restart
+                if failure.fails(g):
+                    searched = ("a random probe failed; the boundary along its ray is a "
+                                "failing point, not the design point")
+                    break
+                continue
             target = ((gradient @ u - g) / size**2) * gradient
             u_new, g_new = _line_search(evaluate, u, g, target, gradient)
             history.append((evaluator.episodes, float(np.linalg.norm(u_new)), g_new))
@@ -138,8 +159,9 @@ def falsify(evaluator: Evaluator, *, seed: int = 0) -> Falsification:
             u, g = u_new, g_new
             near = abs(g) <= max(TOLERANCE * scale, 1e-9)
             if settled and near:
+                converged = True
                 break
-        if iterations and not searched.startswith("the margin does not move"):
+        if iterations and (converged or not searched.startswith("the margin does not move")):
             # The iterate sits on (or next to) the boundary: the first failing radius along its
             # ray is the design point's distance.
             _boundary(evaluate, u, g, failure)
@@ -147,7 +169,23 @@ def falsify(evaluator: Evaluator, *, seed: int = 0) -> Falsification:
         searched = searched or "the budget ran out"
     if best[0] is None and not searched:
         searched = "the search converged on a boundary it could not cross"
-    return _result(best, evaluator, iterations, method, searched, history)
+    return _result(best, evaluator, iterations, method, searched, history, converged)
+
+
+PROBES = 48  # random points tried once when the margin is flat around the start
+
+
+def _probe(evaluate, m: int, rng: np.random.Generator, g: float):
+    """(u, g) of the lowest margin among PROBES random points at ||u|| = 2, 3, 4 when it is
+    below g (the margin moved), else None."""
+    directions = rng.standard_normal((PROBES, m))
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    points = directions * np.repeat([2.0, 3.0, 4.0], PROBES // 3)[:, None]
+    margins = evaluate(points)
+    lowest = int(np.argmin(margins))
+    if margins[lowest] >= g:
+        return None
+    return points[lowest], float(margins[lowest])
 
 
 def _line_search(evaluate, u, g, target, gradient):
@@ -197,12 +235,13 @@ def _boundary(evaluate, u, g, failure) -> None:
             inside = middle
 
 
-def _result(best, evaluator, iterations, method, searched, history) -> Falsification:
+def _result(best, evaluator, iterations, method, searched, history,
+            converged: bool = True) -> Falsification:
     if best[0] is None:
         return Falsification(found=False, beta=None, y=None, margin=None,
                              episodes=evaluator.episodes, iterations=iterations, method=method,
-                             searched=searched, history=tuple(history))
+                             searched=searched, history=tuple(history), converged=False)
     y, margin = best[1]
     return Falsification(found=True, beta=best[0], y=y, margin=margin,
                          episodes=evaluator.episodes, iterations=iterations, method=method,
-                         searched=searched, history=tuple(history))
+                         searched=searched, history=tuple(history), converged=converged)

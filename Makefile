@@ -23,8 +23,10 @@ run: $(VENV)/.installed
 lint: $(VENV)/.installed
 	$(PY) -m ruff check .
 
+# pytest-xdist runs the tests on every core: most of them wait on worker pools, subprocesses
+# and sleeps, and one process left the second core idle (124 s alone, 87 s on two, quiet).
 test: lint
-	$(PY) -m pytest
+	$(PY) -m pytest -n auto
 
 # The report and Rerun's web viewer in a real headless Chromium (Debian's chromium package,
 # driven by playwright: pip install -e '.[browser]'); ~1-2 min, so not part of `make test`.

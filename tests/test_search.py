@@ -175,3 +175,19 @@ def test_failure_margins_and_their_edges():
         above.margin(None)
     requirement = parse_fails("requirement:wall", ("wall",))
     assert requirement.column == "req_wall" and requirement.margin(-0.1) == -0.1
+
+
+def test_every_failure_metric_is_a_column_of_a_real_run():
+    """SCALARS against the flattened run JSON of the offset-free MPC (which reports every
+    one of them, its push estimate included), so a renamed key cannot leave a dead name."""
+    from harness import scenarios
+    from harness.campaign import flatten_metrics
+    from harness.experiment import run_scenario
+    from harness.metrics import report
+    from harness.search.failure import SCALARS
+
+    scenario = scenarios.with_overrides(scenarios.get("mpc-wind"), [
+        "sim.plant=analytic", "controller=mpc-offset-free", "steps=3"])
+    columns = flatten_metrics(report(run_scenario(scenario, seed=0)))
+    assert set(SCALARS) <= set(columns), set(SCALARS) - set(columns)
+    assert all(columns[name] is not None for name in SCALARS)

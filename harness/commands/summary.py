@@ -77,7 +77,9 @@ def summary_text(result: Run, data: dict) -> str:
                                       f"{data['wait_steps']['max']} physics steps (delay and "
                                       f"latency)"))
     for name, found in data.get("requirements", {}).items():
-        verdict = ("no robustness: the episode diverged" if found["robustness"] is None else
+        verdict = (f"no robustness: the formula is {found['undefined']} on this episode"
+                   if "undefined" in found else
+                   "no robustness: the episode diverged" if found["robustness"] is None else
                    f"{'holds' if found['satisfied'] else 'BROKEN'}, robustness "
                    f"{found['robustness']:+.4g}")
         rows.append((f"requirement {name}", f"{verdict}  ({found['formula']})"))

@@ -121,5 +121,8 @@ def report(run) -> dict:
     for c in compiled:
         rho = robustness(c, values)
         out[c.name] = {"formula": c.formula, "robustness": rho if math.isfinite(rho) else None,
-                       "satisfied": bool(rho >= 0)}
+                       "satisfied": bool(rho >= 0) if math.isfinite(rho) else False}
+        if not math.isfinite(rho):
+            # sqrt of a negative, 0/0, a bound of 1e400: the formula has no margin to give.
+            out[c.name]["undefined"] = str(rho)
     return out

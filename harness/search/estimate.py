@@ -108,8 +108,14 @@ def _subset(evaluator: Evaluator, seed: int, level_size: int) -> Estimate:
     margins, seen = _counting(evaluator)
     dimension = evaluator.space.size
 
+    raised: list[BaseException] = []
+
     def batch(X):
-        return np.asarray(margins(np.asarray(X)))[:, None]
+        try:
+            return np.asarray(margins(np.asarray(X)))[:, None]
+        except Exception as error:  # OpenTURNS turns it into a RuntimeError with its trace
+            raised.append(error)
+            raise
 
     function = ot.PythonFunction(dimension, 1, func_sample=batch)
     output = ot.CompositeRandomVector(function, ot.RandomVector(ot.Normal(dimension)))
@@ -137,6 +143,10 @@ def _subset(evaluator: Evaluator, seed: int, level_size: int) -> Estimate:
     except BudgetExhausted:
         return _unreached(evaluator, seen[0], method, p0, levels)
     except RuntimeError as error:
+        if raised:  # ours (a metric an episode does not report, a controller's error): as is
+            if isinstance(raised[0], BudgetExhausted):
+                return _unreached(evaluator, seen[0], method, p0, levels)
+            raise raised[0] from None
         # OpenTURNS stops below the minimum probability (all the levels the budget holds) by
         # raising; anything else it raises is not ours to hide.
         if "too small" not in str(error):

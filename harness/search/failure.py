@@ -21,7 +21,8 @@ SCALARS = (
     "control_bound_violation", "bound_violation_steps", "realised_cost", "solver_failures",
     "solve_ms_median", "solve_ms_p95", "solve_ms_max", "act_ms_median", "act_ms_p95",
     "act_ms_max", "model_residual_max", "model_residual_rms", "wait_steps_median",
-    "wait_steps_max",
+    "wait_steps_max", "disturbance_estimate_final_norm", "disturbance_estimate_max_norm",
+    "disturbance_estimate_saturated_steps",
 )
 OPERATORS = ("<=", ">=", "<", ">")
 REQUIREMENT = "requirement:"

@@ -277,6 +277,7 @@ class Scenario:
                      if getattr(self.wind, name) != getattr(WindConfig(), name)]
         if self.timing.latency == "none" and self.timing.cpu_factor != 1.0:
             idle.append("timing.cpu_factor")
+        self._check_estimator()
         if idle:
             # What each idle key needs: the medium only matters to air; the gust process to
             # either kind of gust; the CPU factor to measured latency.
@@ -312,6 +313,22 @@ class Scenario:
 
             compile_all(self)
         return self
+
+    def _check_estimator(self) -> None:
+        """The offset-free MPC's keys act only on it: set elsewhere, they would do nothing."""
+        offset_free = self.controller == "mpc-offset-free" or (
+            self.controller == "mpc" and self.mpc.offset_free)
+        if self.mpc.offset_free and self.controller != "mpc":
+            if self.controller != "mpc-offset-free":
+                raise ValueError(f"mpc.offset_free=true would have no effect with controller="
+                                 f"{self.controller}: it is an option of the mpc controller")
+        defaults = MPCConfig()
+        idle = [f"mpc.{name}" for name in ("disturbance_std", "kick_std", "measurement_std")
+                if getattr(self.mpc, name) != getattr(defaults, name)]
+        if idle and not offset_free:
+            raise ValueError(f"{', '.join(idle)} would have no effect without the offset-free "
+                             f"estimator: set mpc.offset_free=true (or --controller "
+                             f"mpc-offset-free) too")
 
     @property
     def n_intervals(self) -> int:

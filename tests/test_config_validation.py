@@ -34,3 +34,16 @@ def test_a_boolean_is_not_a_delay():
 def test_the_analytic_plant_refuses_each_plant_physics_by_name(assignment):
     with pytest.raises(ValueError, match=f"cannot do {assignment}; use sim.plant=mujoco"):
         scenarios.with_overrides(scenarios.get("mpc-wind"), [assignment, "sim.plant=analytic"])
+
+
+@pytest.mark.parametrize("overrides, words", [
+    (["controller=open-loop", "mpc.offset_free=true"], "no effect with controller=open-loop"),
+    (["controller=mpc", "mpc.disturbance_std=0.5"], "without the offset-free estimator"),
+    (["controller=tvlqr", "mpc.measurement_std=0.1"], "without the offset-free estimator"),
+])
+def test_the_estimators_keys_are_refused_where_they_would_do_nothing(overrides, words):
+    with pytest.raises(ValueError, match=words):
+        scenarios.with_overrides(scenarios.get("mpc-wind"), overrides)
+    # ... and taken where they act, whichever order the controller comes in.
+    scenarios.with_overrides(scenarios.get("mpc-wind"),
+                             ["mpc.disturbance_std=0.5", "controller=mpc-offset-free"])

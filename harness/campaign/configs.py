@@ -98,11 +98,11 @@ def resolve(name: str, overrides: Sequence[str], *, sim: str | None = None,
             controller: str | None = None, requires: Sequence[str] = ()) -> Scenario:
     """As `run` resolves its arguments: the overrides in order, then sim, then controller, then
     the requirements (whose shipped forms depend on the episode's length)."""
-    scenario = scenarios.with_overrides(scenarios.get(name), list(overrides))
-    if sim:
-        scenario = scenarios.with_overrides(scenario, [f"sim.plant={sim}"])
-    if controller:
-        scenario = scenarios.with_overrides(scenario, [f"controller={controller}"])
+    # One call: the cross-key checks run once, on the whole (a key that needs the controller
+    # chosen by --controller is not refused before --controller is applied).
+    assignments = [*overrides, *([f"sim.plant={sim}"] if sim else []),
+                   *([f"controller={controller}"] if controller else [])]
+    scenario = scenarios.with_overrides(scenarios.get(name), assignments)
     return scenarios.with_requirements(scenario, list(requires))
 
 

@@ -11,6 +11,16 @@ from harness.runner import Episode
 # A control counts as over the bound beyond this relative margin: solvers return points on the
 # cone boundary to ~1e-9 relative, which is not a violation an actuator would notice.
 BOUND_RTOL = 1e-7
+# The scalar columns of a run's JSON as a campaign row flattens it, that a check judges and a
+# failure is stated on (harness.validate, harness.search); tests hold it to a real run's.
+SCALARS = (
+    "final_position_error", "final_state_error", "max_control_norm",
+    "control_bound_violation", "bound_violation_steps", "realised_cost", "solver_failures",
+    "solve_ms_median", "solve_ms_p95", "solve_ms_max", "act_ms_median", "act_ms_p95",
+    "act_ms_max", "model_residual_max", "model_residual_rms", "wait_steps_median",
+    "wait_steps_max", "steps", "physics_steps", "disturbance_estimate_final_norm",
+    "disturbance_estimate_max_norm", "disturbance_estimate_saturated_steps",
+)
 # The solver paths controllers.MPC reports in SolveInfo.method.
 SOLVE_METHODS = ("warm", "cold", "cvxpy", "fallback")
 

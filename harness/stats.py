@@ -18,6 +18,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 from scipy import stats
 
+from harness.requirements import column as requirement_column
 from harness.tables import text_table
 
 CONFIDENCE = 0.95
@@ -244,7 +245,7 @@ def requirement_summary(table: pa.Table, config, *, count: int = WORST) -> dict:
     seeds = np.asarray(table.column("seed").to_pylist())
     out = {}
     for name, formula in config.scenario.requirements:
-        values = column(table, f"req_{name}")
+        values = column(table, requirement_column(name))
         held = int(np.count_nonzero(values >= 0))  # NaN compares False: not satisfied
         # Least robust first, the unscored (NaN) before all.
         order = np.argsort(np.where(np.isnan(values), -np.inf, values), kind="stable")[:count]
@@ -302,7 +303,8 @@ def worst_seeds(table: pa.Table, config, *, count: int = WORST) -> list[dict]:
 # The printed table
 
 
-def _number(value, digits: int = 3) -> str:
+def number_text(value, digits: int = 3) -> str:
+    """A number to `digits` significant digits, "-" for none."""
     return "-" if value is None else f"{value:.{digits}g}"
 
 
@@ -314,7 +316,8 @@ def _fixed(value) -> str:
     return f"{value:.4g}" if abs(value) >= 1e5 else f"{value:.4f}"
 
 
-def _interval(value, ci, *, percent: bool = False) -> str:
+def interval_text(value, ci, *, percent: bool = False) -> str:
+    """`value [low, high]` as the summary prints it (a rate in percent), "-" for none."""
     if value is None:
         return "-"
     if percent:
@@ -338,8 +341,8 @@ def _requirement_lines(summary: dict) -> list[str]:
                                                if worst["robustness"] is None else
                                                f"{worst['robustness']:+.3g}"))
             lines.append(f"  {c['config']} {name}: "
-                         f"{_interval(held['value'], held['ci'], percent=True)} of {c['n']}, "
-                         f"median robustness {_number(found['robustness']['median'])}{least}")
+                         f"{interval_text(held['value'], held['ci'], percent=True)} of {c['n']}, "
+                         f"median robustness {number_text(found['robustness']['median'])}{least}")
             if worst is not None:
                 lines.append(f"    {worst['command']}")
     return lines
@@ -358,10 +361,10 @@ def summary_table(summary: dict) -> str:
         solve = c["solve_ms"]
         table.append([
             c["config"], str(c["n"]), str(c["errors"]), str(c.get("diverged", 0)),
-            _interval(error["median"], error["median_ci"]),
-            _interval(error["p90"], error["p90_ci"]),
-            _interval(c["success_rate"]["value"], c["success_rate"]["ci"], percent=True),
-            _number(c["realised_cost"]["median"], 5), _fixed(c["max_control_norm"]),
+            interval_text(error["median"], error["median_ci"]),
+            interval_text(error["p90"], error["p90_ci"]),
+            interval_text(c["success_rate"]["value"], c["success_rate"]["ci"], percent=True),
+            number_text(c["realised_cost"]["median"], 5), _fixed(c["max_control_norm"]),
             str(c["bound_violation_episodes"]), str(c["solver_failures"]),
             "-" if solve["median"] is None else f"{solve['median']:.2f}/{solve['p99']:.2f}"])
     lines = [text_table(table)]
@@ -371,10 +374,10 @@ def summary_table(summary: dict) -> str:
             ci = p["median_difference_ci"]
             lines.append(
                 f"  {p['a']}  vs  {p['b']}: median difference "
-                f"{_number(p['median_difference'])} m"
+                f"{number_text(p['median_difference'])} m"
                 + ("" if ci is None else f" [{ci[0]:.3g}, {ci[1]:.3g}]")
-                + f", a closer on {_number(100 * (p['a_better_fraction'] or 0), 3)}% of "
-                  f"{p['n']} seeds, Wilcoxon p = {_number(p['wilcoxon_p'], 2)}")
+                + f", a closer on {number_text(100 * (p['a_better_fraction'] or 0), 3)}% of "
+                  f"{p['n']} seeds, Wilcoxon p = {number_text(p['wilcoxon_p'], 2)}")
     lines += _requirement_lines(summary)
     lines += ["", "worst seeds (replay and record one with its command):"]
     for c in summary["configs"]:
@@ -388,5 +391,5 @@ def summary_table(summary: dict) -> str:
     elapsed = summary["elapsed_s"]
     lines += ["", f"{summary['episodes']} episodes, seeds {summary['seeds'][0]}-"
                   f"{summary['seeds'][1]}; {summary['episodes_run']} run now in "
-                  f"{_number(elapsed)} s{rate_text}"]
+                  f"{number_text(elapsed)} s{rate_text}"]
     return "\n".join(lines)

@@ -43,11 +43,7 @@ FLOORS = (
 # Lines a module or function may have, and the justified exceptions.
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 80
-LONG_MODULES = {
-    # The scenario table and its config dataclasses; being changed on another branch now:
-    # split (configs / the named scenarios) when that lands.
-    "harness/scenarios.py",
-}
+LONG_MODULES: set[str] = set()  # none left: every module is within the rule
 LONG_FUNCTIONS = {
     # The closed loop: it runs once per physics step at replan_every=1, so it is one function
     # on purpose (locals, no calls per step); the checks before it and the residual after it

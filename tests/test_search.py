@@ -125,6 +125,9 @@ def test_the_subset_interval_covers_the_exact_probability():
 def test_certain_and_impossible_failures():
     certain = estimate(Linear("final_position_error > -1", budget=1000), level_size=500)
     assert certain.probability == 1.0 and certain.reached
+    # Reached at the first level, that level is plain Monte Carlo: an interval inside [0, 1]
+    # (OpenTURNS alone reports a coefficient of variation of -1 and an upper end past 1).
+    assert certain.ci[1] == 1.0 and 0 < certain.ci[0] < 1 and certain.cov == 0.0
     never = estimate(Linear("final_position_error > 1e6", budget=1000), level_size=500)
     assert not never.reached and never.failures_seen == 0 and never.ci[0] == 0.0
     assert never.probability == pytest.approx(0.1**2)  # the bound two levels allow

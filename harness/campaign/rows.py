@@ -19,6 +19,7 @@ from harness.campaign.version import current, version_text
 from harness.errors import one_line
 from harness.experiment import Setup, prepare, run_seed
 from harness.metrics import report
+from harness.requirements import column as requirement_column
 
 SUCCESS_RADIUS = 0.5  # m: the report's "close to the goal"
 # Columns that name a row rather than measure it; metrics that share a name get a "run_" prefix.
@@ -176,7 +177,7 @@ def flatten_metrics(data: dict) -> dict[str, float | None]:
     # A requirement is one column, its robustness (satisfied is robustness >= 0; null for a
     # diverged episode, which satisfies none).
     for name, found in data.get("requirements", {}).items():
-        out[f"{REQUIREMENT_PREFIX}{name}"] = found["robustness"]
+        out[requirement_column(name)] = found["robustness"]
     # `diverged` is null in a healthy run and a dict in a diverged one: left alone it would give
     # columns only to the diverged rows, and the metric columns are fixed by the first row that
     # reaches disk, so they would be dropped. Its columns are named in every row.
@@ -187,4 +188,3 @@ def flatten_metrics(data: dict) -> dict[str, float | None]:
 
 
 DIVERGED_COLUMNS = ("diverged_time", "diverged_physics_step", "diverged_control_step")
-REQUIREMENT_PREFIX = "req_"  # req_NAME: the robustness of requirement NAME

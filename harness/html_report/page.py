@@ -37,6 +37,7 @@ import pyarrow as pa
 import pyarrow.compute as pc
 
 from harness.files import OutputError, json_ready
+from harness.stats import interval_text, number_text
 
 GENERATOR = "freeflyer-harness report"
 MARKER = "report.json"
@@ -199,17 +200,8 @@ def _e(value) -> str:
     return html.escape(str(value), quote=True)
 
 
-def _number(value, digits: int = 3) -> str:
-    return "-" if value is None else f"{value:.{digits}g}"
-
-
-def _interval(value, ci, *, percent: bool = False) -> str:
-    if value is None:
-        return "-"
-    if percent:
-        text = f"{100 * value:.1f} %"
-        return text if ci is None else f"{text} [{100 * ci[0]:.1f}, {100 * ci[1]:.1f}]"
-    return f"{value:.3g}" if ci is None else f"{value:.3g} [{ci[0]:.3g}, {ci[1]:.3g}]"
+# The summary's own number formats (the page shows what `campaign` prints).
+_number, _interval = number_text, interval_text
 
 
 def _badge(verdict: str) -> str:

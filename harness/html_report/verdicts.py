@@ -18,6 +18,7 @@ from harness.html_report.page import (
     _write_page,
     judged_values,
 )
+from harness.requirements import column as requirement_column
 
 # ---------------------------------------------------------------------------------------------
 # validate --html
@@ -63,7 +64,7 @@ def write_validate_report(directory: str | os.PathLike, report, *,
             anchor = f"check-{index:02d}"
             # A requirement's robustness is its req_NAME column (what the check judged).
             metric = (check.metric if check.requirement is None else
-                      f"req_{check.requirement}")
+                      requirement_column(check.requirement))
             _, values = judged_values(report.rows, own, seeds, metric, other)
             figure = f"{FIGURES}/{anchor}.png"
             write_verdict_figure(root / figure, verdict, values)

@@ -27,7 +27,15 @@ Modules:
   episode   an Episode's signals, the shipped requirements, --require specs, the run JSON
 """
 
-from harness.requirements.episode import compile_all, parse_require, report, shipped, signals
+from harness.requirements.episode import (
+    METRIC,
+    column,
+    compile_all,
+    parse_require,
+    report,
+    shipped,
+    signals,
+)
 from harness.requirements.evaluate import evaluate, robustness
 from harness.requirements.formula import (
     NAME,
@@ -45,7 +53,7 @@ from harness.requirements.formula import (
     drawable,
 )
 
-__all__ = ["NAME", "SIGNALS", "Arith", "Compare", "Compiled", "Const", "Logic",
-           "RequirementError", "Signal", "Temporal", "Until", "compile_all",
+__all__ = ["METRIC", "NAME", "SIGNALS", "Arith", "Compare", "Compiled", "Const", "Logic",
+           "RequirementError", "Signal", "Temporal", "Until", "column", "compile_all",
            "compile_requirement", "drawable", "evaluate", "parse_require", "report",
            "robustness", "shipped", "signals"]

@@ -72,6 +72,14 @@ def _seconds(value: float) -> str:
     return format(round(value, 9), "g")
 
 
+METRIC = "requirement:"  # how a check or --fails names a requirement: requirement:NAME
+
+
+def column(name: str) -> str:
+    """The campaign column of requirement NAME's robustness."""
+    return f"req_{name}"
+
+
 def parse_require(text: str, scenario) -> tuple[str, str]:
     """`--require NAME=FORMULA`, or a shipped NAME alone, as (name, formula).
 

@@ -14,18 +14,11 @@ import math
 import re
 from dataclasses import dataclass
 
-# The scalar columns a run's JSON flattens to (harness.campaign's flatten_metrics), that a
-# failure may be stated on; tests hold this list to the keys of a real run.
-SCALARS = (
-    "final_position_error", "final_state_error", "max_control_norm",
-    "control_bound_violation", "bound_violation_steps", "realised_cost", "solver_failures",
-    "solve_ms_median", "solve_ms_p95", "solve_ms_max", "act_ms_median", "act_ms_p95",
-    "act_ms_max", "model_residual_max", "model_residual_rms", "wait_steps_median",
-    "wait_steps_max", "disturbance_estimate_final_norm", "disturbance_estimate_max_norm",
-    "disturbance_estimate_saturated_steps",
-)
+from harness.metrics import SCALARS
+from harness.requirements import METRIC as REQUIREMENT
+from harness.requirements import column as requirement_column
+
 OPERATORS = ("<=", ">=", "<", ">")
-REQUIREMENT = "requirement:"
 # A diverged episode has no value to compute a margin from: it counts as failing by this much
 # (finite, so that quantile levels and gradients stay numbers; beyond any physical margin).
 DIVERGED_MARGIN = -1e9
@@ -59,7 +52,7 @@ class Failure:
     @property
     def column(self) -> str:
         """The row column the failure reads (req_NAME for a requirement)."""
-        return f"req_{self.requirement}" if self.requirement else self.metric
+        return requirement_column(self.requirement) if self.requirement else self.metric
 
     @property
     def strict(self) -> bool:

@@ -11,8 +11,7 @@ from typing import Any
 from harness import scenarios
 from harness.campaign import resolve
 from harness.errors import SuiteError
-
-REQUIREMENT = "requirement:"  # metric = "requirement:NAME": that requirement's robustness
+from harness.requirements import METRIC as REQUIREMENT  # metric = "requirement:NAME"
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,7 @@ from harness.campaign import (
     configurations,
 )
 from harness.errors import SuiteError
+from harness.metrics import SCALARS
 from harness.seeds import count_problem, seed_problem, seed_range
 from harness.validate.requirements import (
     REQUIREMENT,
@@ -35,15 +36,8 @@ UNDER_TEST = "under-test"  # a check's controller: the one being validated
 DEFAULT_CONTROLLER = "mpc"
 STATISTICS = ("median", "p90", "p99", "mean", "max", "rate", "paired")
 COMPARATORS = ("<", "<=", ">", ">=")
-# The scalar columns of a campaign row that a check may judge (the run JSON, flattened);
-# tests/test_validate.py holds this list to the columns a real row has.
-METRICS = (
-    "final_position_error", "final_state_error", "max_control_norm",
-    "control_bound_violation", "bound_violation_steps", "realised_cost", "solver_failures",
-    "solve_ms_median", "solve_ms_p95", "solve_ms_max", "act_ms_median", "act_ms_p95",
-    "act_ms_max", "model_residual_max", "model_residual_rms", "wait_steps_median",
-    "wait_steps_max", "steps", "physics_steps",
-)
+# The scalar columns of a campaign row that a check may judge (the run JSON, flattened).
+METRICS = SCALARS
 
 
 @dataclass(frozen=True)

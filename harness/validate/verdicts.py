@@ -19,6 +19,7 @@ import pyarrow.compute as pc
 
 from harness import stats
 from harness.campaign import Configuration
+from harness.requirements import column as requirement_column
 from harness.validate.suite import Check
 
 PASS, FAIL, INCONCLUSIVE = "PASS", "FAIL", "INCONCLUSIVE"
@@ -171,13 +172,11 @@ def judge(check: Check, table: pa.Table, configuration: Configuration, seeds: ra
 
 
 def metric_values(check: Check, rows: pa.Table) -> np.ndarray:
-    """The check's metric per row, as floats (null: NaN). A requirement's robustness is the
-    column req_NAME (or, as harness.campaign.flatten_metrics names the run JSON's,
-    requirements_NAME_robustness)."""
+    """The check's metric per row, as floats (null: NaN); a requirement's robustness is its
+    column (harness.requirements.column)."""
     if check.requirement is None:
         return stats.column(rows, check.metric)
-    names = (f"req_{check.requirement}", f"requirements_{check.requirement}_robustness")
-    return stats.column(rows, next((n for n in names if n in rows.column_names), names[0]))
+    return stats.column(rows, requirement_column(check.requirement))
 
 
 def _estimate(check: Check, values: np.ndarray) -> stats.Estimate:

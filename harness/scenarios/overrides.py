@@ -1,0 +1,119 @@
+"""Changing a scenario: `--set KEY=VALUE` (with_overrides), `--require` (with_requirements),
+and the hash of what decides an episode."""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import typing
+from typing import Any
+
+from harness.scenarios.configs import Scenario
+
+
+def config_hash(scenario: Scenario) -> str:
+    """16 hex digits of everything that decides an episode (the description does not): rows,
+    resumes and weather files are keyed by it."""
+    config = scenario.to_dict()
+    config.pop("description", None)
+    text = json.dumps(config, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def with_requirements(scenario: Scenario, specs: list[str]) -> Scenario:
+    """Add `--require` specs (NAME=FORMULA, or a shipped NAME) to the scenario, checked.
+
+    Raises:
+      ValueError: a malformed spec or formula, or a name given twice (one line naming it).
+    """
+    if not specs:
+        return scenario
+    from harness.requirements import parse_require
+
+    pairs = [parse_require(text, scenario) for text in specs]
+    return dataclasses.replace(scenario,
+                               requirements=(*scenario.requirements, *pairs)).check()
+
+
+def settable_keys(scenario: Scenario) -> list[str]:
+    keys = []
+    for f in dataclasses.fields(scenario):
+        value = getattr(scenario, f.name)
+        if f.name in ("name", "description", "requirements"):  # --require sets the last
+            continue
+        if dataclasses.is_dataclass(value):
+            keys += [f"{f.name}.{g.name}" for g in dataclasses.fields(value)]
+        else:
+            keys.append(f.name)
+    return keys
+
+
+def with_overrides(scenario: Scenario, assignments: list[str]) -> Scenario:
+    """Apply `KEY=VALUE` strings (e.g. "task.a_max=3", "sim.plant=analytic").
+
+    Values are JSON (numbers, lists, null) or bare words for text fields.
+
+    Raises:
+      ValueError: unknown key (the message lists the settable ones), unparsable or invalid
+        value (the message names the key and what it accepts).
+    """
+    for assignment in assignments:
+        key, sep, text = assignment.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--set expects KEY=VALUE, got {assignment!r}")
+        keys = settable_keys(scenario)
+        if key not in keys:
+            raise ValueError(f"unknown key {key!r}; settable: {', '.join(keys)}")
+        head, _, leaf = key.rpartition(".")
+        try:
+            if head:
+                inner = getattr(scenario, head)
+                value = _parse(key, text, _field_type(inner, leaf))
+                scenario = dataclasses.replace(
+                    scenario, **{head: dataclasses.replace(inner, **{leaf: value})})
+            else:
+                value = _parse(key, text, _field_type(scenario, leaf))
+                scenario = dataclasses.replace(scenario, **{leaf: value})
+        except ValueError as error:
+            message = str(error)
+            raise ValueError(message if message.startswith(key) else f"{key}: {message}") \
+                from None
+    return scenario.check()
+
+
+def _field_type(obj: Any, name: str) -> Any:
+    return typing.get_type_hints(type(obj))[name]
+
+
+def _parse(key: str, text: str, kind: Any) -> Any:
+    text = text.strip()
+    optional = type(None) in typing.get_args(kind)
+    if optional:
+        if text.lower() in ("null", "none"):
+            return None
+        kind = next(k for k in typing.get_args(kind) if k is not type(None))
+    if kind is str:
+        return text[1:-1] if len(text) > 1 and text[0] == text[-1] == '"' else text
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError:
+        value = text
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        raise ValueError(f"{key}: expected true or false, got {text!r}")
+    if kind is int:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        raise ValueError(f"{key}: expected an integer{' or null' if optional else ''}, "
+                         f"got {text!r}")
+    if kind is float:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            return float(value)
+        raise ValueError(f"{key}: expected a number, got {text!r}")
+    # Array-valued task fields: a number, a list or a nested list, validated by Task.
+    if isinstance(value, str):
+        raise ValueError(f"{key}: expected a number or a JSON list such as [1, 2], got {text!r}")
+    return value

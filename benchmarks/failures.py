@@ -4,10 +4,12 @@
 
 exact: the open-loop plan on the ideal model, R = 30 m, where P(||p|| > R) = exp(-R^2 /
   (2 sigma^2)) = 2.80e-5 and beta = R / sigma = 4.579 (sigma^2 = 0.1 dt^2 sum_{m<=50} m^2):
-  `estimate` (subset sampling, 10 000 episodes) over --repeats seeds, and `falsify` (300).
+  `estimate` (cross entropy, then subset sampling, 10 000 episodes) over --repeats seeds, and
+  `falsify` (300).
 mpc: the seed's MPC in the seed's wind (ideal model: 1e5 MuJoCo episodes take ~40 min on two
-  cores): subset estimates of P(final error > 5, 8, 10 m) in 10 000 episodes each, and a plain
-  Monte Carlo campaign of --mc episodes at 8 m for comparison; falsify's design point at 8 m.
+  cores): one plain Monte Carlo campaign of --mc episodes, read at 5, 8 and 10 m of final
+  error, against estimates (cross entropy, subset sampling) of 10 000 episodes each;
+  falsify's design point at 8 m.
 rows: what a campaign row costs beyond its episode (analytic, steps=1, in one process).
 """
 
@@ -37,45 +39,64 @@ def exact(executor, repeats: int) -> None:
 
     truth = math.exp(-30**2 / (2 * SIGMA**2))
     print(f"open loop, ideal model, R = 30 m: P = {truth:.4g}, beta = {30 / SIGMA:.5g}")
-    errors, covered = [], 0
-    for seed in range(repeats):
-        started = time.perf_counter()
-        found = estimate(_evaluator("lqr-wind", "final_position_error > 30", executor, 10_000),
-                         seed=seed)
-        errors.append(found.probability / truth - 1)
-        covered += found.ci[0] <= truth <= found.ci[1]
-        print(f"  estimate seed {seed}: P = {found.probability:.4g} [{found.ci[0]:.3g}, "
-              f"{found.ci[1]:.3g}] ({errors[-1]:+.0%}), cov {found.cov:.2f}, "
-              f"{found.episodes} episodes, {time.perf_counter() - started:.1f} s", flush=True)
-    errors = np.array(errors)
-    print(f"  over {repeats} seeds: relative error sd {errors.std():.3f}, mean "
-          f"{errors.mean():+.3f}, within +-30 % {np.mean(np.abs(errors) < 0.3):.0%}, covering "
-          f"{covered / repeats:.0%}")
+    for method in ("ce", "subset"):
+        errors, covered, seconds = [], 0, []
+        for seed in range(repeats):
+            started = time.perf_counter()
+            found = estimate(_evaluator("lqr-wind", "final_position_error > 30", executor,
+                                        10_000), seed=seed, method=method)
+            seconds.append(time.perf_counter() - started)
+            errors.append(found.probability / truth - 1 if found.reached else math.nan)
+            covered += found.reached and found.ci[0] <= truth <= found.ci[1]
+            print(f"  {method} seed {seed}: "
+                  + (f"P = {found.probability:.4g} [{found.ci[0]:.3g}, {found.ci[1]:.3g}] "
+                     f"({errors[-1]:+.0%}), cov {found.cov:.2f}" if found.reached else
+                     f"not reached (P < {found.probability:.3g})")
+                  + f", {found.episodes} episodes, {seconds[-1]:.1f} s", flush=True)
+        errors = np.array(errors)
+        print(f"  {method} over {repeats} seeds: relative error sd {np.nanstd(errors):.3f}, "
+              f"mean {np.nanmean(errors):+.3f}, within +-30 % {np.mean(np.abs(errors) < 0.3):.0%}"
+              f", covering {covered / repeats:.0%}, median {np.median(seconds):.1f} s; "
+              f"{found.method}")
     started = time.perf_counter()
     found = falsify(_evaluator("lqr-wind", "final_position_error > 30", executor, 300))
     print(f"  falsify: beta = {found.beta:.5g} ({found.beta / (30 / SIGMA) - 1:+.2%}), "
           f"{found.episodes} episodes, {time.perf_counter() - started:.1f} s")
 
 
+RADII = (5, 8, 10)  # m of final position error: P ~ 1e-2, 2.5e-3 and 7e-4
+
+
 def mpc(executor, mc: int) -> None:
+    from scipy.stats import binomtest
+
     from harness.search.estimate import estimate
     from harness.search.falsify import falsify
 
     print("the seed's MPC in the seed's wind, ideal model:")
-    for radius in (5, 8, 10):
-        started = time.perf_counter()
-        found = estimate(_evaluator("mpc-wind", f"final_position_error > {radius}", executor,
-                                    10_000))
-        print(f"  estimate P(final error > {radius} m) = {found.probability:.3g} "
-              f"[{found.ci[0]:.3g}, {found.ci[1]:.3g}]"
-              + ("" if found.cov is None else f", cov {found.cov:.2f}")
-              + f", {found.episodes} episodes, {time.perf_counter() - started:.0f} s", flush=True)
+    # One plain Monte Carlo campaign for every radius: its rows' final errors.
+    errors: list[float] = []
+    evaluator = _evaluator("mpc-wind", f"final_position_error > {RADII[0]}", executor, mc)
+    evaluator.on_rows = lambda rows: errors.extend(r["final_position_error"] for r in rows)
     started = time.perf_counter()
-    found = estimate(_evaluator("mpc-wind", "final_position_error > 8", executor, mc),
-                     method="mc", seed=1)
-    print(f"  plain Monte Carlo P(final error > 8 m) = {found.probability:.3g} [{found.ci[0]:.3g}"
-          f", {found.ci[1]:.3g}] from {found.failures_seen} of {found.episodes} episodes, "
-          f"{time.perf_counter() - started:.0f} s", flush=True)
+    estimate(evaluator, method="mc", seed=1)
+    print(f"  plain Monte Carlo: {mc} episodes, {time.perf_counter() - started:.0f} s")
+    errors = np.array(errors)
+    for radius in RADII:
+        k = int(np.sum(errors > radius))
+        wilson = binomtest(k, len(errors)).proportion_ci(method="wilson")
+        print(f"  P(final error > {radius} m): Monte Carlo {k / len(errors):.3g} "
+              f"[{wilson.low:.3g}, {wilson.high:.3g}] ({k} of {len(errors)})", flush=True)
+        for method in ("ce", "subset"):
+            started = time.perf_counter()
+            found = estimate(_evaluator("mpc-wind", f"final_position_error > {radius}",
+                                        executor, 10_000), method=method)
+            inside = found.reached and found.ci[0] <= k / len(errors) <= found.ci[1]
+            print(f"    {method}: {found.probability:.3g} [{found.ci[0]:.3g}, "
+                  f"{found.ci[1]:.3g}]" + ("" if found.cov is None else f", cov {found.cov:.2f}")
+                  + f", {found.episodes} episodes, {time.perf_counter() - started:.0f} s; "
+                  f"Monte Carlo's value {'inside' if inside else 'OUTSIDE'} its interval; "
+                  f"{found.method}", flush=True)
     started = time.perf_counter()
     found = falsify(_evaluator("mpc-wind", "final_position_error > 8", executor, 1500))
     print(f"  falsify final error > 8 m: beta = {found.beta}, Phi(-beta) = "

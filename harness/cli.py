@@ -116,12 +116,15 @@ def _parser() -> argparse.ArgumentParser:
     falsify.add_argument("--no-record", action="store_true",
                          help="write no recording of the failing episode")
     estimate = commands.add_parser("estimate", help="the probability of a (rare) failure "
-                                   "with its 95%% interval, by subset sampling or Monte Carlo")
+                                   "with its 95%% interval, by importance sampling, subset "
+                                   "sampling or Monte Carlo")
     _add_search(estimate, budget=10_000)
-    estimate.add_argument("--method", choices=("subset", "mc"), default="subset",
-                          help="subset sampling (default) or plain Monte Carlo")
+    estimate.add_argument("--method", choices=("ce", "subset", "mc"), default="ce",
+                          help="ce: cross-entropy importance sampling in the failure's "
+                          "subspace (default); subset: subset sampling; mc: plain Monte Carlo")
     estimate.add_argument("--level-size", type=int, metavar="N",
-                          help="subset sampling's episodes per level (default budget / 5)")
+                          help="episodes per level: ce's (default budget / 10) or subset "
+                          "sampling's (default budget / 5)")
     view = commands.add_parser("view", help="serve a report directory or an .rrd on "
                                "127.0.0.1 with Rerun's web viewer (Ctrl-C stops)")
     view.add_argument("path", metavar="DIR|FILE.rrd")

@@ -11,7 +11,7 @@ from harness.campaign import configurations, open_executor
 from harness.search.estimate import estimate
 from harness.search.failure import FailureError, parse_fails
 from harness.search.falsify import falsify
-from harness.search.points import BudgetExhausted, Evaluator
+from harness.search.points import BudgetExhausted, Evaluator, space
 
 DT = 0.1
 # Kick m (m = 0..50) lands at the end of its interval and drifts 50 - m more: the final
@@ -82,14 +82,17 @@ def test_budgets_are_kept(executor):
 
 class Linear:
     """The open loop's final position as a function of z, without the harness: p = L z with
-    L the levers above; an evaluator that counts and budgets as the real one does."""
+    L the levers above; an evaluator that counts and budgets as the real one does, in the
+    real scenario's coordinates (102 active normals: each interval's kick (vx, vy))."""
 
     levers = DT * np.arange(50, -1, -1) * math.sqrt(0.1)
 
     def __init__(self, fails: str, budget: int):
         self.failure = parse_fails(fails)
         self.budget, self.episodes = budget, 0
-        self.space = type("Space", (), {"size": 102})()
+        (config,) = configurations(["lqr-wind"], sim="analytic")
+        self.space = space(config.scenario)
+        assert self.space.size == 102
 
     @property
     def left(self):
@@ -113,7 +116,7 @@ def test_the_subset_interval_covers_the_exact_probability():
     estimates, covered = [], 0
     for seed in range(40):
         found = estimate(Linear("final_position_error > 20", budget=1500), seed=seed,
-                         level_size=500)
+                         level_size=500, method="subset")
         assert found.reached and found.episodes <= 1500
         estimates.append(found.probability)
         covered += found.ci[0] <= exact <= found.ci[1]
@@ -123,12 +126,14 @@ def test_the_subset_interval_covers_the_exact_probability():
 
 
 def test_certain_and_impossible_failures():
-    certain = estimate(Linear("final_position_error > -1", budget=1000), level_size=500)
+    certain = estimate(Linear("final_position_error > -1", budget=1000), level_size=500,
+                       method="subset")
     assert certain.probability == 1.0 and certain.reached
     # Reached at the first level, that level is plain Monte Carlo: an interval inside [0, 1]
     # (OpenTURNS alone reports a coefficient of variation of -1 and an upper end past 1).
     assert certain.ci[1] == 1.0 and 0 < certain.ci[0] < 1 and certain.cov == 0.0
-    never = estimate(Linear("final_position_error > 1e6", budget=1000), level_size=500)
+    never = estimate(Linear("final_position_error > 1e6", budget=1000), level_size=500,
+                     method="subset")
     assert not never.reached and never.failures_seen == 0 and never.ci[0] == 0.0
     assert never.probability == pytest.approx(0.1**2)  # the bound two levels allow
     mc = estimate(Linear("final_position_error > 1e6", budget=2000), method="mc")
@@ -147,11 +152,84 @@ def test_monte_carlo_agrees_with_the_exact_probability():
     assert found.cov == pytest.approx(math.sqrt((1 - exact) / (4000 * exact)), rel=0.05)
 
 
-def test_the_same_seed_gives_the_same_estimate():
-    a = estimate(Linear("final_position_error > 20", budget=1500), seed=5, level_size=500)
-    b = estimate(Linear("final_position_error > 20", budget=1500), seed=5, level_size=500)
-    c = estimate(Linear("final_position_error > 20", budget=1500), seed=6, level_size=500)
-    assert a == b and a.probability != c.probability
+@pytest.mark.parametrize("method", ["ce", "subset"])
+def test_the_same_seed_gives_the_same_estimate(method):
+    a = estimate(Linear("final_position_error > 20", budget=1500), seed=5, method=method)
+    b = estimate(Linear("final_position_error > 20", budget=1500), seed=5, method=method)
+    c = estimate(Linear("final_position_error > 20", budget=1500), seed=6, method=method)
+    assert a.reached and a == b and a.probability != c.probability
+
+
+def test_cross_entropy_meets_the_issue_target_on_the_exact_case():
+    """R = 30 (P = 2.80e-5), the issue's target: within +-30 % in <= 10 000 episodes, the
+    interval covering it. Measured over 200 seeds the estimator's coefficient of variation is
+    ~0.05, so +-30 % is ~6 of its standard deviations: all 20 seeds must be within it (subset
+    sampling, sd 0.24, passes this with probability ~2 %). An interval that covers 95 % of the
+    time covers 15 or fewer of 20 with probability 2.6e-3 (binomial): >= 16 of 20."""
+    exact = math.exp(-30**2 / (2 * SIGMA_IDEAL**2))
+    covered = 0
+    for seed in range(20):
+        found = estimate(Linear("final_position_error > 30", budget=10_000), seed=seed)
+        assert found.reached and found.episodes <= 10_000
+        assert "2-dimensional subspace" in found.method  # the plane of the final position
+        assert abs(found.probability / exact - 1) < 0.3, (seed, found.probability)
+        assert found.cov == pytest.approx(0.05, abs=0.02)
+        covered += found.ci[0] <= exact <= found.ci[1]
+    assert covered >= 16
+
+
+class Sphere(Linear):
+    """||z|| > r over all 102 normals: the failure needs every direction, so no gradient
+    subspace holds it. P = chi2(102).sf(r^2)."""
+
+    def margins(self, Y):
+        Y = np.atleast_2d(Y)
+        if self.episodes + len(Y) > self.budget:
+            raise BudgetExhausted
+        self.episodes += len(Y)
+        return np.array([self.failure.margin(e) for e in np.linalg.norm(Y, axis=1)])
+
+
+def test_without_a_failure_subspace_cross_entropy_falls_back_to_subset_sampling():
+    """Five gradients of ||z|| at five points span five directions: subset sampling takes the
+    rest of the budget, and its estimate is within 3 of its own standard deviations."""
+    from scipy.stats import chi2
+
+    radius = math.sqrt(chi2(102).isf(1e-2))
+    found = estimate(Sphere(f"final_position_error > {radius}", budget=3000), seed=1)
+    assert found.reached and found.episodes <= 3000
+    assert "subset sampling" in found.method and "span 5 directions" in found.method
+    assert abs(math.log(found.probability / 1e-2)) < 3 * found.cov
+
+
+def test_cross_entropy_on_certain_impossible_and_boundary_failures():
+    certain = estimate(Linear("final_position_error > -1", budget=1000))
+    assert certain.probability == 1.0 and certain.reached and certain.episodes == 1000
+    assert "plain Monte Carlo" in certain.method and certain.ci[1] == 1.0
+    never = estimate(Linear("final_position_error > 1e6", budget=1000))
+    assert not never.reached and never.failures_seen == 0 and never.ci[0] == 0.0
+    assert 0 < never.probability <= 1  # a bound: P(g <= the last level's threshold)
+    flat = estimate(Constant("max_control_norm > 3", value=2.0, budget=1000))
+    assert not flat.reached and flat.failures_seen == 0
+    assert "no gradient of g moved it" in flat.method
+    # A norm held on its bound (g = 0, never < 0) is not a failure, however often it is met.
+    held = estimate(Constant("max_control_norm > 2", value=2.0, budget=1000))
+    assert not held.reached and held.failures_seen == 0
+
+
+class Constant(Linear):
+    """A metric that does not depend on z."""
+
+    def __init__(self, fails: str, value: float, budget: int):
+        super().__init__(fails, budget)
+        self.value = value
+
+    def margins(self, Y):
+        Y = np.atleast_2d(Y)
+        if self.episodes + len(Y) > self.budget:
+            raise BudgetExhausted
+        self.episodes += len(Y)
+        return np.full(len(Y), self.failure.margin(self.value))
 
 
 @pytest.mark.parametrize("text, words", [
@@ -194,3 +272,72 @@ def test_every_failure_metric_is_a_column_of_a_real_run():
     columns = flatten_metrics(report(run_scenario(scenario, seed=0)))
     assert set(SCALARS) <= set(columns), set(SCALARS) - set(columns)
     assert all(columns[name] is not None for name in SCALARS)
+
+
+class HalfSpace(Linear):
+    """a . z > beta for a unit a spread over every normal: P = Phi(-beta), one direction."""
+
+    def margins(self, Y):
+        Y = np.atleast_2d(Y)
+        if self.episodes + len(Y) > self.budget:
+            raise BudgetExhausted
+        self.episodes += len(Y)
+        a = np.ones(Y.shape[1]) / math.sqrt(Y.shape[1])
+        return np.array([self.failure.margin(v) for v in Y @ a])
+
+
+def test_cross_entropy_on_a_half_space():
+    """P = Phi(-4) = 3.2e-5 in a 1-dimensional subspace, where the elite points below each
+    threshold are narrower than the nominal law: without the covariance held >= 1 the
+    density shrinks, under-covers the tail, and the levels stall (measured: 2 in 3 runs not
+    reached, intervals covering 45 %). Cov ~0.03: +-30 % is ~10 standard deviations."""
+    from scipy.stats import norm
+
+    exact = norm.sf(4.0)
+    covered = 0
+    for seed in range(10):
+        found = estimate(HalfSpace("final_position_error > 4", budget=5000), seed=seed)
+        assert found.reached and "1-dimensional subspace" in found.method
+        assert abs(found.probability / exact - 1) < 0.3
+        covered += found.ci[0] <= exact <= found.ci[1]
+    assert covered >= 7  # P(<= 6 of 10 | 95 %) = 1e-3
+
+
+def test_the_importance_density_against_scipy():
+    """h = 0.1 phi + 0.9 N(mean, cov) on the subspace, its weight phi / h (<= 10), and the
+    draw: the subspace part from h, the rest of z nominal (moments over 200 000 draws, to
+    ~5 / sqrt(n) = 0.011)."""
+    from scipy.stats import multivariate_normal
+
+    from harness.search.importance import DEFENSIVE, Density
+
+    rng = np.random.default_rng(0)
+    mean, cov = np.array([2.0, -1.0]), np.array([[3.0, 0.5], [0.5, 1.5]])
+    density = Density(mean, cov)
+    v = rng.normal(0, 3, (500, 2))
+    phi = multivariate_normal(np.zeros(2), np.eye(2)).pdf(v)
+    h = DEFENSIVE * phi + (1 - DEFENSIVE) * multivariate_normal(mean, cov).pdf(v)
+    assert np.allclose(density.weights(v), phi / h, rtol=1e-10)
+    assert density.weights(v).max() <= 1 / DEFENSIVE
+    V = np.linalg.qr(rng.standard_normal((6, 2)))[0]
+    drawn, y = density.draw(rng, 200_000, V)
+    assert np.allclose(y @ V, drawn)
+    def close(samples, expected):  # a sample mean within 4 of its standard errors
+        error = samples.std(axis=0) / math.sqrt(len(samples))
+        return np.all(np.abs(samples.mean(axis=0) - expected) <= 4 * error + 1e-12)
+
+    assert close(drawn, (1 - DEFENSIVE) * mean)
+    second = DEFENSIVE * np.eye(2) + (1 - DEFENSIVE) * (cov + np.outer(mean, mean))
+    assert close(drawn[:, :, None] * drawn[:, None, :], second)
+    rest = y - (y @ V) @ V.T  # the complement: nominal, i.e. the projector I - V V^T
+    assert close(rest[:, :, None] * rest[:, None, :], np.eye(6) - V @ V.T)
+
+
+def test_cross_entropy_on_the_real_plant(executor):
+    """The same exact case through the campaign executors and the ideal plant (R = 20, P =
+    9.4e-3, 1 500 episodes): within 3 of its own standard deviations (log scale)."""
+    exact = math.exp(-20**2 / (2 * SIGMA_IDEAL**2))
+    found = estimate(evaluator(executor, "final_position_error > 20", budget=1500), seed=2)
+    assert found.reached and found.episodes == 1500
+    assert "2-dimensional subspace" in found.method
+    assert abs(math.log(found.probability / exact)) < 3 * found.cov

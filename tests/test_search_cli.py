@@ -62,11 +62,13 @@ def test_estimate_a_certain_failure(capsys, tmp_path):
     data = json.loads((tmp_path / "p.json").read_text())
     assert set(data) >= {"scenario", "fails", "probability", "ci", "cov", "episodes",
                          "failures_seen", "method", "elapsed_s"}
-    assert data["probability"] == 1.0 and data["failures_seen"] == data["episodes"] == 200
+    # The first level fails everywhere: the rest of the budget is plain Monte Carlo.
+    assert data["probability"] == 1.0 and data["failures_seen"] == data["episodes"] == 400
+    assert "plain Monte Carlo" in data["method"]
     import pyarrow.parquet as pq
 
     rows = pq.read_table(tmp_path / "est" / "results.parquet")
-    assert rows.num_rows == 200 and all(rows.column("failed").to_pylist())
+    assert rows.num_rows == 400 and all(rows.column("failed").to_pylist())
 
 
 @pytest.mark.parametrize("argv, words", [
@@ -75,7 +77,7 @@ def test_estimate_a_certain_failure(capsys, tmp_path):
     (["estimate", "lqr-wind", "--fails", "requirement:wall"], "no requirement 'wall'"),
     (["falsify", "lqr-wind", "--fails", "final_position_error > 3", "--budget", "0"],
      "--budget must be an integer >= 1"),
-    (["estimate", "lqr-wind", "--fails", "final_position_error > 3", "--method", "is"],
+    (["estimate", "lqr-wind", "--fails", "final_position_error > 3", "--method", "cem"],
      "invalid choice"),
     (["estimate", "lqr-wind", "--fails", "final_position_error > 3", "--level-size", "1"],
      "--level-size must be an integer from 2"),
@@ -125,6 +127,20 @@ def test_a_search_refuses_an_out_with_files_and_a_json_among_its_own(capsys, tmp
                        "final_position_error > 30", "--out", "fresh", "--json",
                        "fresh/results.parquet/part-00000.parquet")
     assert code == 2 and "inside --out" in err
+    assert not (tmp_path / "fresh").exists()  # a refused search leaves no directory behind
+
+
+def test_a_search_that_stops_early_removes_the_empty_out_it_made(capsys, tmp_path,
+                                                                   monkeypatch):
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(search_command, "Evaluator", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        search_command.estimate_command(name="lqr-wind", fails="final_position_error > 30",
+                                        sim="analytic", out=str(tmp_path / "a" / "b"),
+                                        quiet=True)
+    assert (tmp_path / "a").is_dir() and not (tmp_path / "a" / "b").exists()
 
 
 def test_an_unconverged_search_says_beta_is_only_a_bound(capsys, tmp_path):

@@ -12,8 +12,10 @@ import hashlib
 import json
 import os
 import shlex
+import shutil
 import sys
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 from harness import scenarios
@@ -91,7 +93,24 @@ def _directory(out: str | None, kind: str, name: str, words: list[str]) -> Path:
     if directory.is_dir() and any(directory.iterdir()):
         raise ValueError(f"--out {directory} is not empty (an earlier search's files are "
                          f"there); choose another --out or remove it")
-    return make_directory(directory, label="--out", parents=True)
+    if directory.exists() and not directory.is_dir():
+        raise ValueError(f"--out {directory} is a file, not a directory")
+    return directory
+
+
+@contextmanager
+def _fresh(directory: Path):
+    """Create --out for a search; when the search stops by an error or an interrupt before
+    writing anything there, remove it again: an empty directory would stand for a search that
+    did not happen (and refuse nothing, but look like a result)."""
+    existed = directory.exists()
+    make_directory(directory, label="--out", parents=True)
+    try:
+        yield directory
+    except BaseException:
+        if not existed and not any(p.is_file() for p in directory.rglob("*")):
+            shutil.rmtree(directory, ignore_errors=True)  # ours, and holding no file
+        raise
 
 
 def _outside(json_path: str | None, directory: Path) -> None:
@@ -128,65 +147,66 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
     _prepared(configuration, failure, budget, workers, seed)
     replay_words = _replay_words(name, overrides, sim, controller, requires)
     directory = _directory(out, "falsify", name, [*replay_words, fails, budget, seed])
-    weather_path = check_writable(directory / WEATHER, label="the weather file")
-    recording_path = check_writable(directory / RECORDING, label="the recording") if record \
-        else None
     _outside(json_path, directory)
-    shape = layout(scenario)
-    if not quiet:
-        print(f"falsify {name}: {fails!r} on {scenario.sim.plant} ({scenario.controller}), "
-              f"{shape.n_active} of {shape.size} normals move the episode"
-              + (f" ({', '.join(shape.inert())} do not)" if shape.inert() else ""),
-              file=sys.stderr)
-    started = time.perf_counter()
-    with open_executor(workers=workers, dask=dask) as executor:
-        evaluator = Evaluator(configuration, failure, executor, budget=budget)
-        found = falsify(evaluator, seed=seed)
-    elapsed = time.perf_counter() - started
-    data = {"scenario": name, "fails": fails, "found": False, "beta": None,
-            "first_order_probability": None, "metric": None, "episodes": found.episodes,
-            "method": found.method, "weather": None, "replay": None, "elapsed_s": elapsed,
-            "converged": found.converged}
-    lines = [f"falsify {name}: {fails}"]
-    code = 0
-    if found.found:
-        normals = shape.unflatten(evaluator.space.embed(found.y)[0])
-        write_weather(weather_path, scenario, normals,
-                      source=f"falsify {fails!r}, beta {found.beta:.6g}")
-        replayed, value = _replay(scenario, failure, weather_path, recording_path)
-        replay = shlex.join([*replay_words, "--weather", str(weather_path)])
-        if replayed:
-            code = 1
-            data.update(found=True, beta=found.beta,
-                        first_order_probability=found.first_order_probability,
-                        metric={failure.metric: value}, weather=str(weather_path),
-                        replay=replay)
-            lines += [
-                f"  FOUND: the most likely failing weather is beta = {found.beta:.4g} standard "
-                f"deviations from the nominal one (||z|| over the normals that move it)"
-                if found.converged else
-                f"  FOUND a failing weather at ||z|| = {found.beta:.4g}: NOT CONVERGED "
-                f"({found.searched}), so the most likely failure's beta is at most this; "
-                f"raise --budget for the design point",
-                f"  {failure.metric} = {_number(value)} on that episode (replayed from the "
-                f"weather file: it fails the same way)",
-                f"  first-order probability Phi(-beta) = {found.first_order_probability:.3g} "
-                f"(FORM's approximation, which can be far off: `estimate` measures it)",
-            ]
+    with _fresh(directory):
+        weather_path = check_writable(directory / WEATHER, label="the weather file")
+        recording_path = check_writable(directory / RECORDING, label="the recording") if record \
+            else None
+        shape = layout(scenario)
+        if not quiet:
+            print(f"falsify {name}: {fails!r} on {scenario.sim.plant} ({scenario.controller}), "
+                  f"{shape.n_active} of {shape.size} normals move the episode"
+                  + (f" ({', '.join(shape.inert())} do not)" if shape.inert() else ""),
+                  file=sys.stderr)
+        started = time.perf_counter()
+        with open_executor(workers=workers, dask=dask) as executor:
+            evaluator = Evaluator(configuration, failure, executor, budget=budget)
+            found = falsify(evaluator, seed=seed)
+        elapsed = time.perf_counter() - started
+        data = {"scenario": name, "fails": fails, "found": False, "beta": None,
+                "first_order_probability": None, "metric": None, "episodes": found.episodes,
+                "method": found.method, "weather": None, "replay": None, "elapsed_s": elapsed,
+                "converged": found.converged}
+        lines = [f"falsify {name}: {fails}"]
+        code = 0
+        if found.found:
+            normals = shape.unflatten(evaluator.space.embed(found.y)[0])
+            write_weather(weather_path, scenario, normals,
+                          source=f"falsify {fails!r}, beta {found.beta:.6g}")
+            replayed, value = _replay(scenario, failure, weather_path, recording_path)
+            replay = shlex.join([*replay_words, "--weather", str(weather_path)])
+            if replayed:
+                code = 1
+                data.update(found=True, beta=found.beta,
+                            first_order_probability=found.first_order_probability,
+                            metric={failure.metric: value}, weather=str(weather_path),
+                            replay=replay)
+                lines += [
+                    f"  FOUND: the most likely failing weather is beta = {found.beta:.4g} standard "
+                    f"deviations from the nominal one (||z|| over the normals that move it)"
+                    if found.converged else
+                    f"  FOUND a failing weather at ||z|| = {found.beta:.4g}: NOT CONVERGED "
+                    f"({found.searched}), so the most likely failure's beta is at most this; "
+                    f"raise --budget for the design point",
+                    f"  {failure.metric} = {_number(value)} on that episode (replayed from the "
+                    f"weather file: it fails the same way)",
+                    f"  first-order probability Phi(-beta) = {found.first_order_probability:.3g} "
+                    f"(FORM's approximation, which can be far off: `estimate` measures it)",
+                ]
+            else:
+                lines.append(f"  a failing point was found (beta {found.beta:.4g}) but its weather "
+                             f"file did not fail again through run ({failure.metric} = "
+                             f"{_number(value)}): not reported as a failure; is the controller "
+                             f"deterministic?")
         else:
-            lines.append(f"  a failing point was found (beta {found.beta:.4g}) but its weather "
-                         f"file did not fail again through run ({failure.metric} = "
-                         f"{_number(value)}): not reported as a failure; is the controller "
-                         f"deterministic?")
-    else:
-        lines.append(f"  none found within {budget} episodes: {found.searched}")
-    lines.append(f"  {found.episodes} episodes ({found.iterations} gradient iterations) in "
-                 f"{elapsed:.1f} s; {found.method}")
-    if data["found"]:
-        written = [str(weather_path)] + ([str(recording_path)] if recording_path else [])
-        lines += [f"  wrote {', '.join(written)}", f"  replay: {data['replay']}"]
-    _say(lines, data, json_path)
-    return code
+            lines.append(f"  none found within {budget} episodes: {found.searched}")
+        lines.append(f"  {found.episodes} episodes ({found.iterations} gradient iterations) in "
+                     f"{elapsed:.1f} s; {found.method}")
+        if data["found"]:
+            written = [str(weather_path)] + ([str(recording_path)] if recording_path else [])
+            lines += [f"  wrote {', '.join(written)}", f"  replay: {data['replay']}"]
+        _say(lines, data, json_path)
+        return code
 
 
 def _replay(scenario, failure: Failure, weather_path: Path, recording_path: Path | None):
@@ -209,7 +229,7 @@ def _replay(scenario, failure: Failure, weather_path: Path, recording_path: Path
 
 
 def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controller=None,
-                     requires=(), budget: int = 10_000, method: str = "subset", seed: int = 0,
+                     requires=(), budget: int = 10_000, method: str = "ce", seed: int = 0,
                      level_size: int | None = None, workers=None, dask=None, out=None,
                      json_path=None, quiet: bool = False) -> int:
     """`python -m harness estimate`."""
@@ -225,44 +245,45 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
     if level_size is not None and not (isinstance(level_size, int) and 2 <= level_size
                                        <= budget // 2):
         raise ValueError(f"--level-size must be an integer from 2 to --budget / 2 "
-                         f"({budget // 2}: subset sampling needs two levels at least), got "
+                         f"({budget // 2}: two levels at least), got "
                          f"{level_size!r}")
     words = _replay_words(name, overrides, sim, controller, requires)
     directory = _directory(out, "estimate", name,
                            [*words, fails, budget, method, seed, level_size])
     _outside(json_path, directory)
-    parts = PartFiles(directory / "results.parquet")
-    shape = layout(scenario)
-    if not quiet:
-        print(f"estimate {name}: P({fails}) on {scenario.sim.plant} ({scenario.controller}) by "
-              f"{method}, {budget} episodes at most, {shape.n_active} normals",
-              file=sys.stderr)
-    started = time.perf_counter()
-    with open_executor(workers=workers, dask=dask) as executor:
-        evaluator = Evaluator(configuration, failure, executor, budget=budget,
-                              on_rows=parts.write)
-        found = estimate(evaluator, method=method, seed=seed, level_size=level_size)
-    elapsed = time.perf_counter() - started
-    data = {"scenario": name, "fails": fails,
-            "probability": found.probability if found.reached else None,
-            "ci": list(found.ci) if found.reached else None, "cov": found.cov,
-            "episodes": found.episodes, "failures_seen": found.failures_seen,
-            "method": found.method, "reached": found.reached,
-            "upper_bound": None if found.reached else found.probability,
-            "elapsed_s": elapsed}
-    if found.reached:
-        head = (f"  P = {found.probability:.3g}, 95 % interval [{found.ci[0]:.3g}, "
-                f"{found.ci[1]:.3g}]" + ("" if found.cov is None else
-                                          f", coefficient of variation {found.cov:.2f}"))
-    else:
-        head = (f"  P < {found.probability:.3g} (not an estimate: the levels the budget holds "
-                f"did not reach the failure domain; the failures below were drawn "
-                f"conditionally, not by frequency; raise --budget)")
-    lines = [f"estimate {name}: P({fails})", head,
-             f"  {found.episodes} episodes, {found.failures_seen} failed, {elapsed:.1f} s; "
-             f"{found.method}", f"  wrote {parts.directory}"]
-    _say(lines, data, json_path)
-    return 0
+    with _fresh(directory):
+        parts = PartFiles(directory / "results.parquet")
+        shape = layout(scenario)
+        if not quiet:
+            print(f"estimate {name}: P({fails}) on {scenario.sim.plant} ({scenario.controller}) by "
+                  f"{method}, {budget} episodes at most, {shape.n_active} normals",
+                  file=sys.stderr)
+        started = time.perf_counter()
+        with open_executor(workers=workers, dask=dask) as executor:
+            evaluator = Evaluator(configuration, failure, executor, budget=budget,
+                                  on_rows=parts.write)
+            found = estimate(evaluator, method=method, seed=seed, level_size=level_size)
+        elapsed = time.perf_counter() - started
+        data = {"scenario": name, "fails": fails,
+                "probability": found.probability if found.reached else None,
+                "ci": list(found.ci) if found.reached else None, "cov": found.cov,
+                "episodes": found.episodes, "failures_seen": found.failures_seen,
+                "method": found.method, "reached": found.reached,
+                "upper_bound": None if found.reached else found.probability,
+                "elapsed_s": elapsed}
+        if found.reached:
+            head = (f"  P = {found.probability:.3g}, 95 % interval [{found.ci[0]:.3g}, "
+                    f"{found.ci[1]:.3g}]" + ("" if found.cov is None else
+                                              f", coefficient of variation {found.cov:.2f}"))
+        else:
+            head = (f"  P < {found.probability:.3g} (not an estimate: the levels the budget holds "
+                    f"did not reach the failure domain; the failures below were drawn "
+                    f"conditionally, not by frequency; raise --budget)")
+        lines = [f"estimate {name}: P({fails})", head,
+                 f"  {found.episodes} episodes, {found.failures_seen} failed, {elapsed:.1f} s; "
+                 f"{found.method}", f"  wrote {parts.directory}"]
+        _say(lines, data, json_path)
+        return 0
 
 
 class PartFiles:

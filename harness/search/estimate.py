@@ -1,33 +1,35 @@
-"""The probability of a rare failure, with its 95 % interval: subset sampling (OpenTURNS'
-SubsetSampling, Au and Beck 2001) or plain Monte Carlo on the same path, the episodes run in
-batches by the campaign executors.
+"""The probability of a rare failure, with its 95 % interval: cross-entropy importance sampling
+in the failure's subspace (the default, harness/search/importance.py), subset sampling
+(OpenTURNS' SubsetSampling, Au and Beck 2001) or plain Monte Carlo, on the same path, the
+episodes run in batches by the campaign executors.
 
 Subset sampling writes P(g < 0) as a product of conditional probabilities of nested levels
 g < c_1 < ... (each ~p0 = 0.1, the levels chosen as quantiles of g), the samples of each level
 grown by component-wise Metropolis chains from the previous level's failures: ~5 levels of N
 episodes for P ~ 1e-5, where plain Monte Carlo needs ~4 / P for a 10 % interval. It makes no
-assumption about the failure region's shape: the open loop's ring of most likely failures (a
-disk's outside) is estimated as well as a half-space, which a single shifted importance
-density or FORM is not. Measured on that exact case (P = 2.80e-5, 102 active normals, 20
-repetitions of 10 000 evaluations): relative error sd 0.16, within +-30 % in 90 % of runs, the
-95 % interval covering in 100 % (its coefficient of variation, 0.21, is conservative); p0 =
-0.25 or 0.3 and proposal ranges 1 or 3 did worse.
+assumption about the failure region's shape, which is why it is the fallback when the
+gradients of g share no low-dimensional subspace; its price is the chains' correlation:
+measured on the exact open-loop ring (P = 2.80e-5, 102 normals, 200 repetitions of 10 000
+evaluations of the ideal map) its relative error has sd 0.236, within +-30 % in 82 % of runs,
+the interval covering in 93 %. Importance sampling in the subspace: sd 0.049, 100 %, 95 %.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.stats import binomtest
 
+from harness.search.importance import NoSubspace, subspace_estimate
 from harness.search.points import BudgetExhausted, Evaluator
 
-METHODS = ("subset", "mc")
+METHODS = ("ce", "subset", "mc")
 CONDITIONAL_PROBABILITY = 0.1  # p0 of each subset level (see the module doc)
 PROPOSAL_RANGE = 2.0  # of the Metropolis proposal, standard deviations
 LEVELS = 5  # levels the default budget is split into: P down to p0^5 = 1e-5
+CE_LEVELS = 10  # cross entropy's first level and each adaptation: budget / CE_LEVELS
 MC_BATCH = 1000  # Monte Carlo episodes per batch handed to the executor
 BLOCK = 200  # subset sampling's episodes per batch (see _subset)
 Z95 = 1.959963984540054
@@ -57,21 +59,71 @@ class Estimate:
     levels: tuple[float, ...] = ()
 
 
-def estimate(evaluator: Evaluator, *, method: str = "subset", seed: int = 0,
+def estimate(evaluator: Evaluator, *, method: str = "ce", seed: int = 0,
              level_size: int | None = None) -> Estimate:
     """P(failure) within the evaluator's budget.
 
     Args:
-      method: "subset" or "mc".
-      seed: seeds OpenTURNS' generator (subset) or numpy's (mc): the same seed, the same
+      method: "ce", "subset" or "mc".
+      seed: seeds numpy's generator (ce, mc) or OpenTURNS' (subset): the same seed, the same
         estimate, on any number of workers.
-      level_size: episodes per subset level (default budget / LEVELS).
+      level_size: episodes per subset level (default budget / LEVELS) or per cross-entropy
+        level (default budget / CE_LEVELS).
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     if method == "mc":
         return _monte_carlo(evaluator, seed)
+    if method == "ce":
+        # Budget / CE_LEVELS, but at least 300 where the budget holds 5 levels of it: a level
+        # of 150 leaves 15 points to fit a density to, and its intervals cover less (measured
+        # on the exact case at R = 20, 1 500 episodes, 100 seeds: 86 % against 93 % at 300).
+        default = max(min(300, evaluator.budget // 5), evaluator.budget // CE_LEVELS)
+        return _cross_entropy(evaluator, seed, level_size or default)
     return _subset(evaluator, seed, level_size or max(100, evaluator.budget // LEVELS))
+
+
+def _cross_entropy(evaluator: Evaluator, seed: int, level_size: int) -> Estimate:
+    margins, seen = _counting(evaluator)
+    try:
+        sampled = subspace_estimate(evaluator, margins, seed, level_size)
+    except NoSubspace as why:
+        left, reason = evaluator.left, str(why)
+        if left < 4:
+            raise ValueError(f"budget {evaluator.budget} is too small for cross-entropy "
+                             f"sampling ({reason}); raise it or use --method subset") from None
+        found = _subset(evaluator, seed, max(2, min(100, left // 2), left // LEVELS),
+                        prior=seen[0])
+        return replace(found, method=f"{found.method}, after cross entropy found {reason}")
+    p, cov, thresholds = sampled.probability, sampled.cov, sampled.thresholds
+    method = (f"cross-entropy importance sampling in the failure's {sampled.dimension}-"
+              f"dimensional subspace, {level_size} episodes a level, {len(thresholds)} levels")
+    if sampled.first_level:
+        found = _wilson(evaluator.episodes, seen[0])
+        return replace(found, method=f"{method} (reached at the first level: plain Monte "
+                                     f"Carlo)", levels=thresholds)
+    if not sampled.reached:
+        high = p * _spread(cov) if cov is not None else 1.0
+        return Estimate(probability=min(1.0, high), ci=(0.0, min(1.0, high)), cov=None,
+                        episodes=evaluator.episodes, failures_seen=seen[0], method=method,
+                        reached=False, levels=thresholds)
+    return Estimate(probability=p, ci=(p / _spread(cov), p * _spread(cov)), cov=cov,
+                    episodes=evaluator.episodes, failures_seen=seen[0], method=method,
+                    levels=thresholds)
+
+
+def _spread(cov: float) -> float:
+    """The factor of a log-normal 95 % interval with this coefficient of variation: the
+    estimators here are products or weighted means of positive terms, closer to log-normal
+    than normal, and a log-normal interval stays positive."""
+    return math.exp(Z95 * math.sqrt(math.log1p(cov**2)))
+
+
+def _wilson(n: int, k: int) -> Estimate:
+    interval = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+    return Estimate(probability=k / n, ci=(float(interval.low), float(interval.high)),
+                    cov=math.sqrt((1 - k / n) / k) if k else None, episodes=n,
+                    failures_seen=k, method="plain Monte Carlo")
 
 
 def _counting(evaluator: Evaluator):
@@ -102,10 +154,14 @@ def _monte_carlo(evaluator: Evaluator, seed: int) -> Estimate:
                     method=f"plain Monte Carlo, {n} episodes")
 
 
-def _subset(evaluator: Evaluator, seed: int, level_size: int) -> Estimate:
+def _subset(evaluator: Evaluator, seed: int, level_size: int, prior: int = 0) -> Estimate:
+    """Subset sampling on the budget left; `prior` failures were seen before it (a fallback
+    from cross entropy) and count in failures_seen."""
     import openturns as ot
 
-    margins, seen = _counting(evaluator)
+    margins, own = _counting(evaluator)
+    start = evaluator.episodes
+    seen = _Offset(own, prior)
     dimension = evaluator.space.size
 
     raised: list[BaseException] = []
@@ -124,9 +180,9 @@ def _subset(evaluator: Evaluator, seed: int, level_size: int) -> Estimate:
     # Levels the budget allows: OpenTURNS runs level_size episodes at each (the first draws
     # them, the later ones move every chain one Metropolis step).
     p0 = CONDITIONAL_PROBABILITY
-    levels = evaluator.budget // level_size
+    levels = evaluator.left // level_size
     if levels < 2:
-        raise ValueError(f"budget {evaluator.budget} holds less than two subset levels of "
+        raise ValueError(f"budget {evaluator.left} holds less than two subset levels of "
                          f"{level_size} episodes; raise the budget or lower the level size")
     ot.RandomGenerator.SetSeed(seed)
     algorithm = ot.SubsetSampling(event, PROPOSAL_RANGE, p0)
@@ -162,20 +218,25 @@ def _subset(evaluator: Evaluator, seed: int, level_size: int) -> Estimate:
     if len(thresholds) == 1:
         # Reached at the first level: that level is plain Monte Carlo (OpenTURNS then reports
         # a coefficient of variation of -1 when every sample failed): Wilson's interval.
-        n, k = evaluator.episodes, seen[0]
-        interval = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-        return Estimate(probability=k / n, ci=(float(interval.low), float(interval.high)),
-                        cov=math.sqrt((1 - k / n) / k) if k else None, episodes=n,
-                        failures_seen=k,
-                        method=f"{method} (reached at the first level: plain Monte Carlo)",
-                        levels=thresholds)
+        found = _wilson(evaluator.episodes - start, own[0])
+        return replace(found, episodes=evaluator.episodes, failures_seen=seen[0],
+                       method=f"{method} (reached at the first level: plain Monte Carlo)",
+                       levels=thresholds)
     cov = float(result.getCoefficientOfVariation())
-    # The estimator is a product of level fractions: its error is closer to log-normal than
-    # normal, and a log-normal interval stays positive.
-    spread = math.exp(Z95 * math.sqrt(math.log1p(cov**2)))
+    spread = _spread(cov)
     return Estimate(probability=p, ci=(p / spread, p * spread), cov=cov,
                     episodes=evaluator.episodes, failures_seen=seen[0], method=method,
                     levels=thresholds)
+
+
+class _Offset:
+    """seen[0] of a counter plus failures seen before it."""
+
+    def __init__(self, counter: list, prior: int):
+        self.counter, self.prior = counter, prior
+
+    def __getitem__(self, index: int) -> int:
+        return self.counter[index] + self.prior
 
 
 def _unreached(evaluator, failures, method, p0, levels, thresholds=()) -> Estimate:

@@ -1,0 +1,190 @@
+"""Cross-entropy importance sampling in the failure's subspace (Uribe, Papaioannou, Marzouk and
+Straub 2021, "Cross-entropy-based importance sampling with failure-informed dimension
+reduction for rare event simulation", SIAM/ASA JUQ 9(2)): `estimate`'s default method.
+
+The margin of a wind episode moves along few directions of z: the open loop's final position
+is a 2-D linear map of 102 normals, a controller's final state mostly a few combinations of
+them. The gradients of g at the lowest points of a first, plain Monte Carlo level span that
+subspace V (k columns, the eigenvectors of sum grad grad^T / |grad|^2 holding ENERGY of it).
+In V the sampling density is adapted by cross entropy (Rubinstein 1999): a Gaussian N(mu,
+Sigma) refitted to the weighted points below the RHO quantile of g until that quantile is 0;
+outside V, z keeps its own standard-normal law, so the importance weight is the k-dimensional
+ratio phi(v) / h(v) alone, whatever the dimension of z. The last density then spends the rest
+of the budget, and P is the mean of weight x failed, unbiased whatever V is (a poor V costs
+variance, never bias).
+
+Two guards keep the weights bounded: Sigma's eigenvalues are held >= 1 (a density narrower
+than the nominal law along V is the usual way cross entropy under-covers a failure region),
+and a tenth of the points is drawn from the nominal law (defensive mixture, Hesterberg 1995:
+weights <= 10). Measured on the exact open-loop ring (P = 2.80e-5 at R = 30 m, 102 normals,
+200 repetitions of 10 000 episodes on the ideal map): relative error sd 0.049, within +-30 % in
+100 %, the 95 % interval covering in 95 %; subset sampling on the same episodes: sd 0.236,
+82 %, 93 %.
+
+When the gradients do not share a subspace (k reaches the number of gradients: the failure
+needs every direction, as the outside of a sphere does) importance sampling in V would be a
+poor bet: the caller falls back to subset sampling with the rest of the budget.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from harness.search.falsify import STEP, search_basis
+from harness.search.points import Evaluator
+
+RHO = 0.1  # the quantile of g that sets each adaptation's threshold
+GRADIENTS = 5  # gradients of g (at the lowest first-level points) that span the subspace
+# Of the budget at most spent on them: a subspace of d directions is told from none only by
+# more than d gradients, and a final state's margin moves along <= 4 (at 1 500 episodes and
+# 103 a gradient, this allows 4).
+GRADIENT_SHARE = 0.3
+ENERGY = 0.999  # of the gradients' outer products the subspace holds
+DEFENSIVE = 0.1  # share of points drawn from the nominal law (bounds a weight by 1 / it)
+ADAPTATION = 0.7  # of the budget at most spent adapting; the rest is the final stage
+BATCH = 1000  # final-stage episodes per batch handed to the executor
+
+
+class Sampled(NamedTuple):
+    """What cross entropy measured.
+
+    probability, cov: the estimate and its coefficient of variation; when not `reached`, an
+      estimate of P(g <= the last threshold) >= P(failure), to be stated as a bound.
+    thresholds: each level's threshold of g; dimension: the subspace's.
+    first_level: the first (plain Monte Carlo) level already held RHO failures, and the
+      budget was spent as plain Monte Carlo: the caller states it (probability None).
+    """
+
+    probability: float | None
+    cov: float | None
+    thresholds: tuple[float, ...]
+    dimension: int
+    reached: bool
+    first_level: bool = False
+
+
+class NoSubspace(Exception):
+    """No subspace to sample in; the message says why (the gradients span as many directions
+    as there are gradients, none moves g, or the budget holds no gradient)."""
+
+
+def subspace_estimate(evaluator: Evaluator, margins, seed: int, level_size: int) -> Sampled:
+    """P(failure) by cross-entropy importance sampling in the failure's subspace, levels of
+    level_size episodes; `margins` is evaluator.margins or a counting wrapper of it.
+
+    Raises:
+      NoSubspace: see the module doc (the caller falls back).
+    """
+    rng = np.random.default_rng(seed)
+    failing = evaluator.failure.fails  # g < 0, or g <= 0 for <= and >= (works on arrays)
+    n = level_size
+    Y = rng.standard_normal((n, evaluator.space.size))
+    G = margins(Y)
+    if np.mean(failing(G)) >= RHO:
+        while evaluator.left > 0:
+            margins(rng.standard_normal((min(BATCH, evaluator.left), evaluator.space.size)))
+        return Sampled(None, None, (0.0,), 0, reached=True, first_level=True)
+    V = _subspace(evaluator, margins, Y, G)
+    density = Density(np.zeros(V.shape[1]), np.eye(V.shape[1]))
+    v, weights, thresholds = Y @ V, np.ones(n), []
+    while True:
+        threshold = max(0.0, float(np.quantile(G, RHO)))
+        thresholds.append(threshold)
+        elite = failing(G) if threshold == 0.0 else G <= threshold
+        if not elite.any():  # g sits on a strict failure's boundary and never crosses it
+            return Sampled(*_mean(weights * (G <= 0.0)), tuple(thresholds), V.shape[1], False)
+        density = density.refit(v, weights, elite)
+        if threshold == 0.0 or evaluator.episodes + n > ADAPTATION * evaluator.budget:
+            break
+        v, Y = density.draw(rng, n, V)
+        G = margins(Y)
+        weights = density.weights(v)
+    # P(g <= 0) <= P(g <= threshold), estimated from the last level (drawn from the density
+    # before its refit): the bound stated when the failure domain is not reached.
+    bound = _mean(weights * (failing(G) if threshold == 0.0 else G <= threshold))
+    if threshold > 0.0:
+        return Sampled(*bound, tuple(thresholds), V.shape[1], reached=False)
+    terms = []
+    while evaluator.left > 0:
+        v, Y = density.draw(rng, min(BATCH, evaluator.left), V)
+        terms.append(density.weights(v) * failing(margins(Y)))
+    p, cov = _mean(np.concatenate(terms)) if terms else (0.0, None)
+    if p == 0.0:  # the final stage saw no failure (or had no budget left): a bound only
+        return Sampled(*bound, tuple(thresholds), V.shape[1], reached=False)
+    return Sampled(p, cov, tuple(thresholds), V.shape[1], reached=True)
+
+
+def _mean(terms: np.ndarray) -> tuple[float, float | None]:
+    p = float(terms.mean())
+    if p == 0.0:
+        return 0.0, None
+    return p, float(terms.std(ddof=1) / math.sqrt(len(terms)) / p)
+
+
+def _subspace(evaluator: Evaluator, margins, Y: np.ndarray, G: np.ndarray) -> np.ndarray:
+    """(n_active, k) orthonormal columns: the span of g's gradients at the GRADIENTS lowest
+    points of the first level (finite differences along falsify's search directions, gusts
+    in per-interval blocks), k the fewest eigenvectors holding ENERGY."""
+    basis = search_basis(evaluator)
+    m = basis.shape[1]
+    count = min(GRADIENTS, max(1, int(GRADIENT_SHARE * evaluator.budget) // (m + 1)))
+    if evaluator.left < count * (m + 1):
+        raise NoSubspace(f"the budget left ({evaluator.left}) holds no gradient of g ({m + 1} "
+                         f"episodes)")
+    directions = []
+    steps = STEP * basis.T.toarray()  # (m, n_active): one step along each search direction
+    for i in np.argsort(G)[:count]:
+        gradient = (margins(Y[i] + steps) - G[i]) / STEP
+        size = float(np.linalg.norm(gradient))
+        if size > 0.0 and math.isfinite(size):
+            directions.append(gradient / size)
+    if not directions:
+        raise NoSubspace(f"no gradient of g moved it (at the {count} lowest points of the "
+                         f"first level)")
+    D = np.array(directions)  # (gradients, m)
+    values, vectors = np.linalg.eigh(D.T @ D)
+    values, vectors = values[::-1], vectors[:, ::-1]
+    k = int(np.searchsorted(np.cumsum(values) / values.sum(), ENERGY) + 1)
+    if k >= count and count > 1:
+        raise NoSubspace(f"the margin's gradients at {count} points span {k} directions: no "
+                         f"low-dimensional failure subspace")
+    return np.asarray(basis @ vectors[:, :k])
+
+
+class Density:
+    """h(v) = DEFENSIVE phi(v) + (1 - DEFENSIVE) N(v; mean, cov) on the subspace."""
+
+    def __init__(self, mean: np.ndarray, cov: np.ndarray):
+        self.mean, self.cov = mean, cov
+        self.root = np.linalg.cholesky(cov)
+        self.precision = np.linalg.inv(cov)
+        self.log_det = 2.0 * float(np.log(np.diag(self.root)).sum())
+
+    def refit(self, v: np.ndarray, weights: np.ndarray, elite: np.ndarray) -> Density:
+        """The cross-entropy update: the weighted mean and covariance of the elite points,
+        the covariance's eigenvalues held >= 1 (see the module doc)."""
+        w = weights[elite]
+        mean = (w[:, None] * v[elite]).sum(axis=0) / w.sum()
+        d = v[elite] - mean
+        cov = (w[:, None] * d).T @ d / w.sum()
+        values, vectors = np.linalg.eigh(cov)
+        return Density(mean, (vectors * np.maximum(values, 1.0)) @ vectors.T)
+
+    def draw(self, rng: np.random.Generator, n: int, V: np.ndarray):
+        """(v (n, k), y (n, n_active)): y's part in V drawn from h, the rest nominal."""
+        y = rng.standard_normal((n, V.shape[0]))
+        nominal = y @ V
+        shifted = self.mean + rng.standard_normal((n, V.shape[1])) @ self.root.T
+        v = np.where((rng.random(n) < DEFENSIVE)[:, None], nominal, shifted)
+        return v, y + (v - nominal) @ V.T
+
+    def weights(self, v: np.ndarray) -> np.ndarray:
+        """phi(v) / h(v)."""
+        d = v - self.mean
+        log_ratio = (0.5 * (v * v).sum(axis=1) - 0.5 * np.einsum("ij,jk,ik->i", d,
+                                                                  self.precision, d)
+                     - 0.5 * self.log_det)
+        return 1.0 / (DEFENSIVE + (1.0 - DEFENSIVE) * np.exp(np.minimum(log_ratio, 700.0)))

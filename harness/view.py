@@ -206,6 +206,15 @@ def check_path(path: str | os.PathLike) -> Path:
         return path
     if path.suffix != ".rrd":
         raise ViewError(f"{path} is not a Rerun recording (.rrd) or a report directory")
+    # Read it through once now: a truncated or foreign file is one line here rather than an
+    # error page in the browser after the viewer has started.
+    from harness.record import with_active_blueprint
+
+    try:
+        with_active_blueprint(path)
+    except (ValueError, OSError) as error:
+        raise ViewError(f"{path} is not a readable Rerun recording: "
+                        f"{' '.join(str(error).split())}") from None
     return path
 
 

@@ -303,10 +303,12 @@ def _busy_port() -> socket.socket:
 
 @pytest.mark.parametrize("what, message", [
     ("missing.rrd", "no such file or directory"), ("plain-dir", "is not a report directory"),
-    ("notes.txt", "is not a Rerun recording")])
+    ("notes.txt", "is not a Rerun recording"),
+    ("corrupt.rrd", "is not a readable Rerun recording")])
 def test_view_refuses_what_it_cannot_serve_in_one_line(tmp_path, capsys, what, message):
     (tmp_path / "plain-dir").mkdir()
     (tmp_path / "notes.txt").write_text("x")
+    (tmp_path / "corrupt.rrd").write_bytes(b"RRF2" + bytes(range(256)) * 4)
     assert message in _cli_error(capsys, ["view", str(tmp_path / what)])
 
 

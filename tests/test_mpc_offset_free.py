@@ -282,6 +282,9 @@ def test_the_named_controller_is_the_mpc_with_offset_free_set():
     plain = controller_factory(scenarios.get("mpc-wind"), None)()
     assert plain.config == MPCConfig() and plain.estimator is None
     assert "mpc-offset-free" in scenarios.BUILTIN_CONTROLLERS
+    # The recorded config says what ran (a campaign's or a run's JSON once said false here).
+    assert named.to_dict()["mpc"]["offset_free"] is True
+    assert scenarios.get("mpc-wind").to_dict()["mpc"]["offset_free"] is False
 
 
 def test_off_by_default_nothing_estimated_and_the_json_says_null():

@@ -267,3 +267,24 @@ def test_the_recording_draws_the_robustness_over_time(tmp_path):
                  if not c.timeline_names]
     wall = np.asarray(static.column("LineStrips2D:strips").to_pylist()[0][0])
     assert np.all(wall[:, 1] == -1.0)
+
+
+def test_compare_prints_each_requirement_per_scenario(tmp_path, monkeypatch, capsys):
+    """The comparison's requirement rows are each run's robustness as `run --json` writes it
+    for the same seed: the shipped `arrives` on the MPC and on the open loop."""
+    import json
+
+    from harness.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(["compare", "mpc-wind", "lqr-wind", "--sim", "analytic", "--require",
+                 "arrives", "--no-record"]) == 0
+    out = capsys.readouterr().out
+    line = next(ln for ln in out.splitlines() if ln.startswith("requirement arrives"))
+    cells = []
+    for name in ("mpc-wind", "lqr-wind"):
+        assert main(["run", name, "--sim", "analytic", "--require", "arrives", "--no-record",
+                     "--json", f"{name}.json"]) == 0
+        found = json.loads((tmp_path / f"{name}.json").read_text())["requirements"]["arrives"]
+        cells += [f"{found['robustness']:+.4g}", "holds" if found["satisfied"] else "BROKEN"]
+    assert line.split()[2:] == cells

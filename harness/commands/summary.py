@@ -110,6 +110,18 @@ def comparison_table(runs: list[Run], reports: list[dict]) -> str:
         ("solver failures", lambda r: str(r["solver_failures"])),
         ("model residual max", lambda r: _number(r["model_residual"]["max"], ".3g")),
     ]
+    names = dict.fromkeys(n for r in reports for n in r.get("requirements", {}))
+    rows += [(f"requirement {name}", lambda r, name=name: _robustness(
+        r.get("requirements", {}).get(name))) for name in names]
     header = [f"seed {runs[0].seed}"] + [r.scenario.name for r in runs]
     return text_table([header] + [[label] + [fn(r) for r in reports] for label, fn in rows])
+
+
+def _robustness(found: dict | None) -> str:
+    """A requirement's cell of the comparison: its robustness and whether it holds."""
+    if found is None:
+        return "-"
+    if found.get("robustness") is None:
+        return "undefined"
+    return f"{found['robustness']:+.4g} {'holds' if found['satisfied'] else 'BROKEN'}"
 

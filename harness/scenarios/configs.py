@@ -342,4 +342,7 @@ class Scenario:
             elif dataclasses.is_dataclass(value):
                 value = dataclasses.asdict(value)
             out[f.name] = value
+        if self.controller == "mpc-offset-free":
+            # The config records what runs: that controller is mpc with the estimator on.
+            out["mpc"]["offset_free"] = True
         return out

@@ -275,7 +275,8 @@ def _cmd_falsify(args) -> int:
                            sim=args.sim, controller=args.controller, requires=args.requires,
                            budget=args.budget, seed=args.seed, workers=args.workers,
                            dask=args.dask, out=args.out, json_path=args.json,
-                           record=not args.no_record, quiet=args.quiet)
+                           record=not args.no_record, quiet=args.quiet,
+                           outputs=args.outputs)
 
 
 def _cmd_estimate(args) -> int:
@@ -283,7 +284,8 @@ def _cmd_estimate(args) -> int:
                             sim=args.sim, controller=args.controller, requires=args.requires,
                             budget=args.budget, method=args.method, seed=args.seed,
                             level_size=args.level_size, workers=args.workers, dask=args.dask,
-                            out=args.out, json_path=args.json, quiet=args.quiet)
+                            out=args.out, json_path=args.json, quiet=args.quiet,
+                            outputs=args.outputs)
 
 
 def _cmd_validate(args) -> int:

@@ -162,3 +162,19 @@ def test_a_margin_flat_at_the_start_is_probed_further_out(capsys, tmp_path):
                        "--out", "w")
     assert code == 1, out
     assert "requirement:wall = -" in out
+
+
+def test_an_interrupted_estimate_says_which_rows_it_wrote(capsys, tmp_path, monkeypatch):
+    import numpy as np
+
+    import harness.search.estimate as estimate_module
+
+    def interrupted(evaluator, **kwargs):
+        evaluator.margins(np.zeros((2, evaluator.space.size)))  # one batch's part written
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(estimate_module, "estimate", interrupted)
+    code, _, err = run(capsys, "estimate", "lqr-wind", "--sim", "analytic", "--fails",
+                       "final_position_error > 30", "--out", "o", "--workers", "1")
+    assert code == 130 and err.splitlines()[-1].endswith("interrupted; wrote o/results.parquet")
+    assert len(list((tmp_path / "o" / "results.parquet").glob("part-*.parquet"))) == 1

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import logging
 import multiprocessing
 import os
 from collections.abc import Callable, Iterator
@@ -142,9 +143,11 @@ def open_executor(*, workers: int | None = None, dask: str | None = None,
                  .get_start_method()}))
             # Free ports for the scheduler and its HTTP server, not 8786 and 8787: when another
             # cluster holds those, Dask's "already in use" warning is not ours to print.
+            # silence_logs=ERROR: the workers' warnings are Dask's bookkeeping (an interrupt
+            # prints one per cancelled chunk); their errors still show.
             cluster = stack.enter_context(distributed.LocalCluster(
                 n_workers=count, threads_per_worker=1, processes=True,
-                dashboard_address=":0", scheduler_port=0))
+                dashboard_address=":0", scheduler_port=0, silence_logs=logging.ERROR))
             client = stack.enter_context(distributed.Client(cluster))
             description = f"Dask LocalCluster of {count} worker processes"
         else:
@@ -158,7 +161,14 @@ def open_executor(*, workers: int | None = None, dask: str | None = None,
                         for w in client.scheduler_info()["workers"].values()) or 1
             description = f"Dask at {dask} ({count} worker threads)"
         # pure=False: a chunk re-run after a worker died must run again, not be deduplicated.
-        yield CampaignExecutor(client.get_executor(pure=False), count, description,
-                               live_workers=lambda: len(client.nthreads()),
-                               worker_timeout=worker_timeout)
+        try:
+            yield CampaignExecutor(client.get_executor(pure=False), count, description,
+                                   live_workers=lambda: len(client.nthreads()),
+                                   worker_timeout=worker_timeout)
+        except KeyboardInterrupt:
+            # Closing the client cancels the running chunks, and Dask and Tornado log each
+            # cancelled future with its traceback: an interrupt's one line is ours to print.
+            for name in ("distributed", "tornado"):
+                logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+            raise
 

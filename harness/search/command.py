@@ -136,8 +136,10 @@ def _say(lines: list[str], data: dict, json_path: str | None) -> None:
 
 def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller=None,
                     requires=(), budget: int = 1000, seed: int = 0, workers=None, dask=None,
-                    out=None, json_path=None, record: bool = True, quiet: bool = False) -> int:
-    """`python -m harness falsify`."""
+                    out=None, json_path=None, record: bool = True, quiet: bool = False,
+                    outputs=None) -> int:
+    """`python -m harness falsify`; `outputs` (harness.commands.outputs.Outputs) learns the
+    files it means to write, for an interrupt's message."""
     from harness.campaign import open_executor
     from harness.search.falsify import falsify
 
@@ -152,6 +154,9 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
         weather_path = check_writable(directory / WEATHER, label="the weather file")
         recording_path = check_writable(directory / RECORDING, label="the recording") if record \
             else None
+        for path in (weather_path, recording_path, json_path):
+            if outputs is not None and path is not None:
+                outputs.plan(path)
         shape = layout(scenario)
         if not quiet:
             print(f"falsify {name}: {fails!r} on {scenario.sim.plant} ({scenario.controller}), "
@@ -231,8 +236,8 @@ def _replay(scenario, failure: Failure, weather_path: Path, recording_path: Path
 def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controller=None,
                      requires=(), budget: int = 10_000, method: str = "ce", seed: int = 0,
                      level_size: int | None = None, workers=None, dask=None, out=None,
-                     json_path=None, quiet: bool = False) -> int:
-    """`python -m harness estimate`."""
+                     json_path=None, quiet: bool = False, outputs=None) -> int:
+    """`python -m harness estimate`; `outputs` as falsify's."""
     from harness.campaign import open_executor
     from harness.search.estimate import METHODS, estimate
 
@@ -252,7 +257,11 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
                            [*words, fails, budget, method, seed, level_size])
     _outside(json_path, directory)
     with _fresh(directory):
-        parts = PartFiles(directory / "results.parquet")
+        parts = PartFiles(directory / "results.parquet",
+                          on_write=None if outputs is None else outputs.wrote)
+        for path in (parts.directory, json_path):
+            if outputs is not None and path is not None:
+                outputs.plan(path)
         shape = layout(scenario)
         if not quiet:
             print(f"estimate {name}: P({fails}) on {scenario.sim.plant} ({scenario.controller}) by "
@@ -277,11 +286,13 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
                                               f", coefficient of variation {found.cov:.2f}"))
         else:
             head = (f"  P < {found.probability:.3g} (not an estimate: the levels the budget holds "
-                    f"did not reach the failure domain; the failures below were drawn "
-                    f"conditionally, not by frequency; raise --budget)")
+                    f"did not reach the failure domain; raise --budget)")
+        # Only plain Monte Carlo draws by frequency: the other methods aim at the failures.
+        aimed = "" if method == "mc" else (" (drawn where failures are likely, not by "
+                                           "frequency)")
         lines = [f"estimate {name}: P({fails})", head,
-                 f"  {found.episodes} episodes, {found.failures_seen} failed, {elapsed:.1f} s; "
-                 f"{found.method}", f"  wrote {parts.directory}"]
+                 f"  {found.episodes} episodes, {found.failures_seen} failed{aimed}, "
+                 f"{elapsed:.1f} s; {found.method}", f"  wrote {parts.directory}"]
         _say(lines, data, json_path)
         return 0
 
@@ -290,8 +301,9 @@ class PartFiles:
     """The episodes of a search as a Parquet dataset (one part file per batch, each written
     whole and renamed into place), readable as a campaign's is."""
 
-    def __init__(self, directory: Path):
+    def __init__(self, directory: Path, on_write=None):
         self.directory = make_directory(directory, label="--out", parents=True)
+        self.on_write = on_write  # called with the dataset's directory after each part
         self.next = len(list(self.directory.glob("part-*.parquet")))
         self.schema = None
 
@@ -312,6 +324,8 @@ class PartFiles:
         with atomic_path(self.directory / f"part-{self.next:05d}.parquet") as tmp:
             pq.write_table(table, tmp)
         self.next += 1
+        if self.on_write is not None:
+            self.on_write(self.directory)
 
 
 def _number(value) -> str:

@@ -16,6 +16,7 @@ from threadpoolctl import threadpool_limits
 
 from controllers.trajectory import TrajectoryError
 from harness import scenarios
+from harness.campaign import WORKER_TIMEOUT
 from harness.campaign.command import command as campaign_command
 from harness.campaign.configs import PROG
 from harness.commands.check_model import command_check_model
@@ -133,6 +134,12 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_worker_timeout(p) -> None:
+    p.add_argument("--worker-timeout", type=float, default=WORKER_TIMEOUT, metavar="S",
+                   help=f"with --dask: give up when the scheduler has had no workers for S "
+                   f"seconds (default {WORKER_TIMEOUT:g}); it says it is waiting meanwhile")
+
+
 def _add_search(p, *, budget: int) -> None:
     _scenario_options(p)
     p.add_argument("--fails", required=True, metavar="EXPR",
@@ -146,6 +153,7 @@ def _add_search(p, *, budget: int) -> None:
     where.add_argument("--workers", type=int, metavar="W",
                        help="worker processes (default: the number of cores)")
     where.add_argument("--dask", metavar="ADDRESS|local", help="run on Dask, as campaign does")
+    _add_worker_timeout(p)
     p.add_argument("--out", metavar="DIR", help="where its files go (default "
                    "recordings/search/<command>-<scenario>)")
     p.add_argument("--json", metavar="PATH", help="also write the result as JSON")
@@ -193,9 +201,7 @@ def _add_campaign(campaign) -> None:
     campaign.add_argument("--dask", metavar="ADDRESS|local", help="run on Dask: 'local' starts "
                           "a LocalCluster here, tcp://HOST:PORT uses a running scheduler "
                           "(needs pip install -e '.[dask]')")
-    campaign.add_argument("--worker-timeout", type=float, default=120.0, metavar="S",
-                          help="with --dask: give up when the scheduler has had no workers "
-                          "for S seconds (default 120); it says it is waiting meanwhile")
+    _add_worker_timeout(campaign)
     campaign.add_argument("--out", metavar="DIR", help="campaign directory (default "
                           "recordings/campaigns/<scenarios, sweeps and seeds>)")
     campaign.add_argument("--resume", action="store_true",
@@ -227,6 +233,7 @@ def _add_validate(check_suite) -> None:
     where.add_argument("--workers", type=int, metavar="W",
                        help="worker processes (default: the number of cores)")
     where.add_argument("--dask", metavar="ADDRESS|local", help="run on Dask, as campaign does")
+    _add_worker_timeout(check_suite)
     check_suite.add_argument("--junit", metavar="PATH", help="also write a JUnit XML report "
                              "(one testcase per check) for CI")
     check_suite.add_argument("--json", metavar="PATH", help="also write the verdicts as JSON")
@@ -276,7 +283,7 @@ def _cmd_falsify(args) -> int:
                            budget=args.budget, seed=args.seed, workers=args.workers,
                            dask=args.dask, out=args.out, json_path=args.json,
                            record=not args.no_record, quiet=args.quiet,
-                           outputs=args.outputs)
+                           worker_timeout=args.worker_timeout, outputs=args.outputs)
 
 
 def _cmd_estimate(args) -> int:
@@ -285,7 +292,7 @@ def _cmd_estimate(args) -> int:
                             budget=args.budget, method=args.method, seed=args.seed,
                             level_size=args.level_size, workers=args.workers, dask=args.dask,
                             out=args.out, json_path=args.json, quiet=args.quiet,
-                            outputs=args.outputs)
+                            worker_timeout=args.worker_timeout, outputs=args.outputs)
 
 
 def _cmd_validate(args) -> int:
@@ -293,7 +300,8 @@ def _cmd_validate(args) -> int:
                             workers=args.workers, dask=args.dask, junit=args.junit,
                             json_path=args.json, out=args.out, quiet=args.quiet,
                             fixed=args.fixed, max_seeds=args.max_seeds,
-                            round_size=args.round_size, html=args.html)
+                            round_size=args.round_size, html=args.html,
+                            worker_timeout=args.worker_timeout)
 
 
 def _cmd_view(args) -> int:

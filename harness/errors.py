@@ -8,7 +8,8 @@ the command that called it says the flag instead (`ParameterError.worded`).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import contextlib
+from collections.abc import Iterator, Mapping
 
 
 class UsageError(Exception):
@@ -24,6 +25,15 @@ class ParameterError(ValueError):
         for parameter, flag in flags.items():
             text = text.replace(f"`{parameter}`", flag)
         return text
+
+
+@contextlib.contextmanager
+def flags_named(flags: Mapping[str, str]) -> Iterator[None]:
+    """A library refusal, said in the command's words: `workers` becomes --workers."""
+    try:
+        yield
+    except ParameterError as error:
+        raise UsageError(error.worded(flags)) from None
 
 
 class OutputError(ValueError):

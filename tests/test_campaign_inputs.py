@@ -134,18 +134,23 @@ def test_workers_with_a_schedulers_address_are_refused(no_episode, capsys):
 
 
 @pytest.mark.dask
-def test_a_scheduler_without_workers_says_it_waits_then_gives_up(tmp_path, capsys):
+@pytest.mark.parametrize("command", [
+    ["campaign", "lqr-wind", "--sim", "analytic", "--set", *QUICK, "--seeds", "2",
+     "--no-record"],
+    ["validate", "--quiet"],
+    ["estimate", "lqr-wind", "--sim", "analytic", "--fails", "final_position_error > 30"]])
+def test_a_scheduler_without_workers_says_it_waits_then_gives_up(tmp_path, capsys, command):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=0, dashboard_address=None, scheduler_port=0,
                                   processes=False) as cluster:
         started = time.monotonic()
-        assert main(["campaign", "lqr-wind", "--sim", "analytic", "--set", *QUICK,
-                     "--seeds", "2", "--dask", cluster.scheduler_address, "--worker-timeout",
-                     "1", "--out", str(tmp_path / "idle"), "--no-record"]) == 2
+        assert main([*command, "--dask", cluster.scheduler_address, "--worker-timeout", "1",
+                     "--out", str(tmp_path / "idle")]) == 2
         assert time.monotonic() - started < 30
     err = capsys.readouterr().err
     assert "waiting for workers" in err and "giving up after 1 s" in err
-    assert err.strip().splitlines()[-1].endswith("or raise --worker-timeout"), err
+    # (a search adds which of its files it did not write)
+    assert "or raise --worker-timeout" in err.strip().splitlines()[-1], err
 
 
 @pytest.mark.dask

@@ -82,6 +82,8 @@ def test_estimate_a_certain_failure(capsys, tmp_path):
     (["estimate", "lqr-wind", "--fails", "final_position_error > 3", "--level-size", "1"],
      "--level-size must be an integer from 2"),
     (["falsify", "lqr-wind", "--fails", "final_position_error > 3", "--out", ""], "empty"),
+    (["estimate", "lqr-wind", "--fails", "final_position_error > 3", "--worker-timeout", "0"],
+     "--worker-timeout must be a number of seconds > 0"),
     (["run", "mpc-wind", "--require", "x=always (y <= 1)"], "unknown signal 'y'"),
     (["campaign", "mpc-wind", "--seeds", "2", "--require", "x=always[0,9] (dist <= 1)"],
      "beyond the episode"),
@@ -109,11 +111,17 @@ def test_a_weather_file_that_does_not_fit_is_refused(capsys, tmp_path):
     assert code == 2 and "no such file" in err
 
 
-def test_a_mixed_units_requirement_warns_once(capsys):
+def test_a_mixed_units_requirement_warns_once(capsys, tmp_path):
+    mixed = "m=always (dist <= 9) and always (speed <= 9)"
     code, out, err = run(capsys, "run", "mpc-wind", "--sim", "analytic", "--no-record",
-                         "--require", "m=always (dist <= 9) and always (speed <= 9)")
+                         "--require", mixed)
     assert code == 0 and err.count("combines margins in m, m/s") == 1
     assert "requirement m" in out and "holds, robustness" in out
+    # A campaign of two configurations says it once too.
+    code, out, err = run(capsys, "campaign", "mpc-wind", "--sim", "analytic", "--seeds", "2",
+                         "--sweep", "mpc.horizon=10,15", "--no-record", "--quiet",
+                         "--workers", "1", "--out", str(tmp_path / "c"), "--require", mixed)
+    assert code == 0 and err.count("combines margins in m, m/s") == 1
 
 
 def test_a_search_refuses_an_out_with_files_and_a_json_among_its_own(capsys, tmp_path):

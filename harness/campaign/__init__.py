@@ -55,6 +55,7 @@ from harness.campaign.dataset import (
     requested_rows,
 )
 from harness.campaign.executors import (
+    WORKER_TIMEOUT,
     CampaignExecutor,
     check_workers,
     open_executor,
@@ -88,7 +89,7 @@ from harness.campaign.schedule import (
 from harness.seeds import MAX_SEED
 
 __all__ = [
-    "CODE_COLUMN", "REPLAYED", "Interrupted", "check_budgets",
+    "WORKER_TIMEOUT", "CODE_COLUMN", "REPLAYED", "Interrupted", "check_budgets",
     "ARRAYS", "CAMPAIGNS_DIR", "DIVERGED_COLUMNS", "FLUSH_ROWS", "FLUSH_SECONDS", "IDENTITY",
     "LOCK", "MANIFEST", "MAX_CHUNK", "MAX_EPISODES", "MAX_SEED", "PATH", "RECORDING",
     "RESULTS", "SUCCESS_RADIUS", "SUMMARY", "CampaignExecutor", "CampaignResult",

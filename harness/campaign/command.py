@@ -3,11 +3,10 @@ code or names a command-line flag."""
 
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import sys
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 from controllers.trajectory import TrajectoryError
@@ -32,9 +31,10 @@ from harness.campaign.executors import WORKER_TIMEOUT, check_workers, open_execu
 from harness.campaign.progress import Progress
 from harness.campaign.rows import SUCCESS_RADIUS
 from harness.campaign.schedule import CampaignResult, check_budgets, check_size, run_campaign
-from harness.errors import ParameterError, UsageError
+from harness.errors import ParameterError, UsageError, flags_named
 from harness.experiment import prepare
 from harness.files import check_writable, json_text, write_text
+from harness.requirements import warnings as warnings_of
 from harness.seeds import seed_range
 
 # The library's parameters as this command's flags (harness.errors.ParameterError).
@@ -42,15 +42,6 @@ FLAGS = {"seeds": "--seeds", "first_seed": "--first-seed", "sweep": "--sweep",
          "overrides": "--set", "sim": "--sim", "workers": "--workers", "dask": "--dask",
          "directory": "--out", "resume": "--resume", "radius": "--radius",
          "allow_version_mix": "--allow-version-mix", "worker_timeout": "--worker-timeout"}
-
-
-@contextlib.contextmanager
-def flags_named(flags: dict[str, str] = FLAGS) -> Iterator[None]:
-    """A library refusal, said in the command's words: `workers` becomes --workers."""
-    try:
-        yield
-    except ParameterError as error:
-        raise UsageError(error.worded(flags)) from None
 
 
 def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
@@ -66,7 +57,7 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
     Raises:
       ValueError: bad input, before any episode runs (the CLI prints it as one line, exit 2).
     """
-    with flags_named():
+    with flags_named(FLAGS):
         seed_span = seed_range(first_seed, seeds)
         if not (math.isfinite(radius) and radius > 0):
             raise ParameterError(f"`radius` must be a number > 0, got {radius}")
@@ -80,6 +71,9 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
         _workers_note(workers, dask)
         check_budgets(configs)  # before a plan is built: task.K=2000000 would not fit
         _prepare_all(configs)
+        # Each requirement's warning once, however many configurations share it.
+        for text in dict.fromkeys(w for c in configs for w in warnings_of(c.scenario)):
+            print(f"{PROG}: warning: {text}", file=sys.stderr)
         if out is not None and not out.strip():
             raise ParameterError("`directory` is empty; give a directory, or leave --out out "
                                  "for the default")

@@ -10,8 +10,11 @@ import contextlib
 import logging
 import multiprocessing
 import os
+import sys
+import time
 from collections.abc import Callable, Iterator
 
+from harness.campaign.configs import PROG
 from harness.campaign.workers import worker_started
 from harness.errors import ParameterError, one_line
 
@@ -63,6 +66,22 @@ class CampaignExecutor:
     def submit(self, fn, *args) -> cf.Future:
         return self.executor.submit(fn, *args)
 
+    def results(self, futures: list[cf.Future]) -> list:
+        """Each future's result, in order; on a cluster that has had no workers for
+        worker_timeout seconds, ParameterError (see no_workers) instead of waiting forever."""
+        if self.live_workers is None:
+            return [future.result() for future in futures]
+        out, since = [], None
+        for future in futures:
+            while True:
+                try:
+                    out.append(future.result(timeout=WORKER_POLL))
+                    since = None
+                    break
+                except cf.TimeoutError:
+                    since = no_workers(self, since)
+        return out
+
     def restart(self) -> None:
         """After a worker process died: a process pool is broken for good and is replaced;
         Dask replaces its workers itself."""
@@ -81,6 +100,35 @@ class CampaignExecutor:
             with contextlib.suppress(OSError, ValueError, AttributeError):
                 process.kill()
         self.executor.shutdown(wait=False, cancel_futures=True)
+
+
+WORKER_POLL = 2.0  # s between looks at a cluster's workers while nothing finishes
+
+
+def no_workers(executor: CampaignExecutor, since: float | None, progress=None) -> float | None:
+    """While nothing finishes on a cluster: since when it has had no workers (None: it has
+    some). Says once that it waits (on `progress`, a harness.campaign.Progress, or stderr);
+    gives up after worker_timeout.
+
+    Raises:
+      ParameterError: no workers for worker_timeout seconds.
+    """
+    if executor.live_workers is None or executor.live_workers() > 0:
+        return None
+    now = time.monotonic()
+    if since is None:
+        message = (f"{PROG}: waiting for workers: {executor.description} has none (giving "
+                   f"up after {executor.worker_timeout:g} s)")
+        if progress is not None:
+            progress.write(message)
+        else:
+            print(message, file=sys.stderr, flush=True)
+        return now
+    if now - since > executor.worker_timeout:
+        raise ParameterError(f"`dask`: {executor.description} has had no workers for "
+                             f"{executor.worker_timeout:g} s; start some (dask worker ADDRESS "
+                             f"--nthreads 1), or raise `worker_timeout`")
+    return since
 
 
 def check_workers(workers: int | None, dask: str | None = None) -> None:

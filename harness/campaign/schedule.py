@@ -27,7 +27,7 @@ from harness.campaign.dataset import (
     requested_rows,
     sweep_types,
 )
-from harness.campaign.executors import CampaignExecutor, open_executor
+from harness.campaign.executors import WORKER_POLL, CampaignExecutor, no_workers, open_executor
 from harness.campaign.manifest import CODE_COLUMN
 from harness.campaign.progress import Progress
 from harness.campaign.rows import REPLAYED, SUCCESS_RADIUS, error_row, run_chunk
@@ -253,42 +253,11 @@ def _execute(configs: Sequence[Configuration], seeds: range, done: set[tuple[str
     return deaths
 
 
-WORKER_POLL = 2.0  # s between looks at a cluster's workers while nothing finishes
-
-
 def _timeout(writer: PartWriter, executor: CampaignExecutor) -> float | None:
     due = writer.seconds_left()
     if executor.live_workers is None:
         return due
     return WORKER_POLL if due is None else min(due, WORKER_POLL)
-
-
-def _no_workers(executor: CampaignExecutor, since: float | None,
-                progress: Progress | None) -> float | None:
-    """While nothing finishes on a cluster: since when it has had no workers (None: it has
-    some, or something finished). Says once that it waits; gives up after worker_timeout.
-
-    Raises:
-      ParameterError: no workers for worker_timeout seconds.
-    """
-    if executor.live_workers is None or executor.live_workers() > 0:
-        return None
-    now = time.monotonic()
-    if since is None:
-        message = (f"campaign: waiting for workers: {executor.description} has none (giving "
-                   f"up after {executor.worker_timeout:g} s)")
-        if progress is not None:
-            progress.write(message)
-        else:
-            import sys
-
-            print(message, file=sys.stderr, flush=True)
-        return now
-    if now - since > executor.worker_timeout:
-        raise ParameterError(f"`dask`: {executor.description} has had no workers for "
-                             f"{executor.worker_timeout:g} s; start some (dask worker ADDRESS "
-                             f"--nthreads 1), or raise `worker_timeout`")
-    return since
 
 
 def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: CampaignExecutor,
@@ -309,7 +278,7 @@ def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: Cam
                 executor.restart()
         finished, _ = cf.wait(list(in_flight), timeout=_timeout(writer, executor),
                               return_when=cf.FIRST_COMPLETED)
-        idle = _no_workers(executor, idle if not finished else None, progress)
+        idle = no_workers(executor, idle if not finished else None, progress)
         broken = False
         for future in finished:
             config, chunk_seeds, retried = in_flight.pop(future)

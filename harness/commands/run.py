@@ -7,7 +7,7 @@ import os
 import sys
 from pathlib import Path
 
-from harness import budget, scenarios
+from harness import budget, requirements, scenarios
 from harness.campaign.configs import PROG, resolve
 from harness.commands.summary import comparison_table, summary_text
 from harness.disturbance import fit_weather, read_weather
@@ -139,7 +139,7 @@ def _run(scenario: scenarios.Scenario, seed: int | None, found: budget.Estimate,
          twin: bool = False, normals=None) -> Run:
     """One episode on the seed's wind (or the given normals: a weather file's), saying first
     what a long run will cost and showing its progress."""
-    for warning in _requirement_warnings(scenario):
+    for warning in requirements.warnings(scenario):
         print(f"{PROG}: warning: {warning}", file=sys.stderr)
     if found.total_seconds < budget.ANNOUNCE_AFTER:
         if normals is None:
@@ -154,12 +154,6 @@ def _run(scenario: scenarios.Scenario, seed: int | None, found: budget.Estimate,
         if normals is None:
             return run_seed(setup, seed, twin=twin)
         return run_normals(setup, normals, twin=twin)
-
-
-def _requirement_warnings(scenario: scenarios.Scenario) -> list[str]:
-    from harness.requirements import compile_all
-
-    return [c.warning for c in compile_all(scenario) if c.warning]
 
 
 def command_compare(args) -> int:

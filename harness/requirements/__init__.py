@@ -35,6 +35,7 @@ from harness.requirements.episode import (
     report,
     shipped,
     signals,
+    warnings,
 )
 from harness.requirements.evaluate import evaluate, robustness
 from harness.requirements.formula import (
@@ -56,4 +57,4 @@ from harness.requirements.formula import (
 __all__ = ["METRIC", "NAME", "SIGNALS", "Arith", "Compare", "Compiled", "Const", "Logic",
            "RequirementError", "Signal", "Temporal", "Until", "column", "compile_all",
            "compile_requirement", "drawable", "evaluate", "parse_require", "report",
-           "robustness", "shipped", "signals"]
+           "robustness", "shipped", "signals", "warnings"]

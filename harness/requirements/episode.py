@@ -114,6 +114,12 @@ def compile_all(scenario) -> tuple[Compiled, ...]:
                  for name, formula in scenario.requirements)
 
 
+def warnings(scenario) -> list[str]:
+    """The scenario's requirements' warnings (a min or max over margins in different units),
+    for a command to print once before its episodes."""
+    return [c.warning for c in compile_all(scenario) if c.warning]
+
+
 def report(run) -> dict:
     """The run JSON's `requirements`: {NAME: {formula, robustness, satisfied}}. A diverged
     episode has no robustness (null) and is not satisfied: its signals end where physics did."""

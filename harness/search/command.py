@@ -18,9 +18,10 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-from harness import scenarios
-from harness.campaign import MAX_EPISODES, MAX_SEED
+from harness import requirements, scenarios
+from harness.campaign import MAX_EPISODES, MAX_SEED, WORKER_TIMEOUT
 from harness.disturbance import fit_weather, layout, read_weather, write_weather
+from harness.errors import flags_named
 from harness.files import check_writable, json_text, make_directory, write_text
 from harness.search.failure import Failure, parse_fails
 from harness.search.points import Evaluator
@@ -54,8 +55,12 @@ def _replay_words(name, overrides, sim, controller, requires) -> list[str]:
     return words
 
 
+# The executors' parameters as the search commands' flags (harness.errors.ParameterError).
+FLAGS = {"workers": "--workers", "dask": "--dask", "worker_timeout": "--worker-timeout"}
+
+
 def _prepared(configuration, failure: Failure, budget: int, workers: int | None,
-              seed: int = 0):
+              seed: int = 0, worker_timeout: float = WORKER_TIMEOUT):
     from controllers.trajectory import TrajectoryError
     from harness.experiment import prepare
 
@@ -63,23 +68,20 @@ def _prepared(configuration, failure: Failure, budget: int, workers: int | None,
         raise ValueError(f"--budget must be an integer >= 1 (episodes), got {budget!r}")
     if workers is not None and workers < 1:
         raise ValueError(f"--workers must be >= 1, got {workers}")
+    if not (isinstance(worker_timeout, (int, float)) and worker_timeout > 0):
+        raise ValueError(f"--worker-timeout must be a number of seconds > 0, got "
+                         f"{worker_timeout!r}")
     if not 0 <= seed <= MAX_SEED:  # OpenTURNS' and numpy's generators take 64-bit seeds
         raise ValueError(f"--seed must be an integer from 0 to {MAX_SEED}, got {seed}")
     if budget > MAX_EPISODES:
         raise ValueError(f"--budget {budget} is over the limit of {MAX_EPISODES} episodes a "
                          f"search holds (a campaign's too)")
-    for text in _warnings(configuration.scenario):
+    for text in requirements.warnings(configuration.scenario):
         print(f"{PROG}: warning: {text}", file=sys.stderr)
     try:
         prepare(configuration.scenario)  # an infeasible plan or a bad MJCF: now, in one line
     except TrajectoryError as error:
         raise ValueError(f"{configuration.label}: {error}") from None
-
-
-def _warnings(scenario) -> list[str]:
-    from harness.requirements import compile_all
-
-    return [c.warning for c in compile_all(scenario) if c.warning]
 
 
 def _directory(out: str | None, kind: str, name: str, words: list[str]) -> Path:
@@ -137,7 +139,7 @@ def _say(lines: list[str], data: dict, json_path: str | None) -> None:
 def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller=None,
                     requires=(), budget: int = 1000, seed: int = 0, workers=None, dask=None,
                     out=None, json_path=None, record: bool = True, quiet: bool = False,
-                    outputs=None) -> int:
+                    worker_timeout: float = WORKER_TIMEOUT, outputs=None) -> int:
     """`python -m harness falsify`; `outputs` (harness.commands.outputs.Outputs) learns the
     files it means to write, for an interrupt's message."""
     from harness.campaign import open_executor
@@ -146,7 +148,7 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
     configuration = _configuration(name, overrides, sim, controller, requires)
     scenario = configuration.scenario
     failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
-    _prepared(configuration, failure, budget, workers, seed)
+    _prepared(configuration, failure, budget, workers, seed, worker_timeout)
     replay_words = _replay_words(name, overrides, sim, controller, requires)
     directory = _directory(out, "falsify", name, [*replay_words, fails, budget, seed])
     _outside(json_path, directory)
@@ -164,7 +166,8 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
                   + (f" ({', '.join(shape.inert())} do not)" if shape.inert() else ""),
                   file=sys.stderr)
         started = time.perf_counter()
-        with open_executor(workers=workers, dask=dask) as executor:
+        with flags_named(FLAGS), open_executor(workers=workers, dask=dask,
+                                               worker_timeout=worker_timeout) as executor:
             evaluator = Evaluator(configuration, failure, executor, budget=budget)
             found = falsify(evaluator, seed=seed)
         elapsed = time.perf_counter() - started
@@ -236,7 +239,8 @@ def _replay(scenario, failure: Failure, weather_path: Path, recording_path: Path
 def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controller=None,
                      requires=(), budget: int = 10_000, method: str = "ce", seed: int = 0,
                      level_size: int | None = None, workers=None, dask=None, out=None,
-                     json_path=None, quiet: bool = False, outputs=None) -> int:
+                     json_path=None, quiet: bool = False, worker_timeout: float = WORKER_TIMEOUT,
+                     outputs=None) -> int:
     """`python -m harness estimate`; `outputs` as falsify's."""
     from harness.campaign import open_executor
     from harness.search.estimate import METHODS, estimate
@@ -246,7 +250,7 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
     configuration = _configuration(name, overrides, sim, controller, requires)
     scenario = configuration.scenario
     failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
-    _prepared(configuration, failure, budget, workers, seed)
+    _prepared(configuration, failure, budget, workers, seed, worker_timeout)
     if level_size is not None and not (isinstance(level_size, int) and 2 <= level_size
                                        <= budget // 2):
         raise ValueError(f"--level-size must be an integer from 2 to --budget / 2 "
@@ -268,7 +272,8 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
                   f"{method}, {budget} episodes at most, {shape.n_active} normals",
                   file=sys.stderr)
         started = time.perf_counter()
-        with open_executor(workers=workers, dask=dask) as executor:
+        with flags_named(FLAGS), open_executor(workers=workers, dask=dask,
+                                               worker_timeout=worker_timeout) as executor:
             evaluator = Evaluator(configuration, failure, executor, budget=budget,
                                   on_rows=parts.write)
             found = estimate(evaluator, method=method, seed=seed, level_size=level_size)

@@ -118,7 +118,7 @@ class Evaluator:
         futures = [self.executor.submit(evaluate_chunk, self.configuration, self.failure,
                                         Z[i:i + size], self.episodes + i)
                    for i in range(0, len(Z), size)]
-        rows = [row for future in futures for row in future.result()]
+        rows = [row for chunk in self.executor.results(futures) for row in chunk]
         self.episodes += len(rows)
         if self.on_rows is not None:
             self.on_rows(rows)

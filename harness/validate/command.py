@@ -6,8 +6,9 @@ import os
 from pathlib import Path
 
 from harness import scenarios
-from harness.campaign.command import flags_named
+from harness.campaign import WORKER_TIMEOUT
 from harness.campaign.progress import Progress
+from harness.errors import flags_named
 from harness.files import check_writable, write_text
 from harness.seeds import count_problem
 from harness.validate.report import json_report, junit_xml, table_text
@@ -20,13 +21,15 @@ from harness.validate.suite import (
 )
 
 # The library's parameters as this command's flags (harness.errors.ParameterError).
-FLAGS = {"seeds": "--seeds", "workers": "--workers", "dask": "--dask", "directory": "--out"}
+FLAGS = {"seeds": "--seeds", "workers": "--workers", "dask": "--dask", "directory": "--out",
+         "worker_timeout": "--worker-timeout"}
 
 
 def command(*, suite: str | None, controller: str | None, seeds: int | None,
             workers: int | None, dask: str | None, junit: str | None, json_path: str | None,
             out: str | None, quiet: bool, html: str | None = None, fixed: bool = False,
-            max_seeds: int | None = None, round_size: int | None = None) -> int:
+            max_seeds: int | None = None, round_size: int | None = None,
+            worker_timeout: float = WORKER_TIMEOUT) -> int:
     """`python -m harness validate`: 0 when nothing FAILs, 1 when something does.
 
     Bad input (a malformed suite, an unwritable output, a controller that cannot be loaded)
@@ -63,7 +66,8 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
     with flags_named(FLAGS):
         report = validate(loaded, controller=under_test, seeds=seeds, workers=workers,
                           dask=dask, directory=out, progress=None if quiet else Progress(),
-                          fixed=fixed, max_seeds=max_seeds, round_size=round_size)
+                          fixed=fixed, max_seeds=max_seeds, round_size=round_size,
+                          worker_timeout=worker_timeout)
     print(table_text(report))
     if json_path is not None:
         write_text(json_path, json_report(report))

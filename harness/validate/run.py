@@ -11,7 +11,13 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.compute as pc
 
-from harness.campaign import REPLAYED, Configuration, open_executor, run_campaign
+from harness.campaign import (
+    REPLAYED,
+    WORKER_TIMEOUT,
+    Configuration,
+    open_executor,
+    run_campaign,
+)
 from harness.seeds import seed_range
 from harness.validate.report import Report
 from harness.validate.suite import (
@@ -52,7 +58,8 @@ def plan(suite: Suite, controller: str
 def validate(suite: Suite, *, controller: str = DEFAULT_CONTROLLER, seeds: int | None = None,
              workers: int | None = None, dask: str | None = None,
              directory: str | Path | None = None, progress=None, fixed: bool = False,
-             max_seeds: int | None = None, round_size: int | None = None) -> Report:
+             max_seeds: int | None = None, round_size: int | None = None,
+             worker_timeout: float = WORKER_TIMEOUT) -> Report:
     """Run the suite's campaigns and judge its checks.
 
     Args:
@@ -69,7 +76,7 @@ def validate(suite: Suite, *, controller: str = DEFAULT_CONTROLLER, seeds: int |
         return flag_unreproduced(validate_sequential(
             suite, plan(suite, controller), controller=controller, seeds=seeds,
             workers=workers, dask=dask, directory=directory, progress=progress,
-            max_seeds=max_seeds, round_size=round_size))
+            max_seeds=max_seeds, round_size=round_size, worker_timeout=worker_timeout))
     started = time.perf_counter()
     checks = []  # (check, its configuration, the paired one or None, seeds)
     for check, own, other in plan(suite, controller):
@@ -89,7 +96,7 @@ def validate(suite: Suite, *, controller: str = DEFAULT_CONTROLLER, seeds: int |
         names = tuple(sorted(name for name, _ in configuration.scenario.requirements))
         by_count.setdefault((count, names), []).append(configuration)
     tables, episodes = [], 0
-    with open_executor(workers=workers, dask=dask) as executor:
+    with open_executor(workers=workers, dask=dask, worker_timeout=worker_timeout) as executor:
         for (count, names), configs in sorted(by_count.items()):
             label = f"seeds-{count}" + "".join(f"-{name}" for name in names)
             where = None if directory is None else Path(directory) / label

@@ -216,3 +216,18 @@ def make_solver(task: Task, config: MPCConfig) -> Solver:
     if config.backend == "clarabel":
         return ClarabelSolver(problem, offset=config.offset_free)
     return CvxpySolver(task, config, problem)
+
+
+def load_compiled() -> None:
+    """Load the compiled solves (numba, from their on-disk cache) into this process.
+
+    Their first call in a process costs ~0.3 s, nearly all numba's own set-up; a process that
+    forks workers (the campaign's fork server) calls this once, so that every worker starts
+    with them loaded instead of paying it in its first episode. Solves nothing that matters:
+    the default task's problem, each kernel once (the warm path, its offset-free variant, and
+    the refinement the cold path ends in).
+    """
+    problem = condense(Task(), MPCConfig())
+    ClarabelSolver(problem, offset=True)  # loads the warm path and its offset-free variant
+    N = problem.horizon
+    polish(problem, np.zeros(2 * N), np.zeros(2 * N), np.zeros(N))

@@ -34,7 +34,7 @@ def preloaded_context() -> multiprocessing.context.BaseContext:
     context = multiprocessing.get_context(start_method())
     if context.get_start_method() == "forkserver":
         # Takes effect when the fork server starts (once per process).
-        context.set_forkserver_preload(["harness.campaign", "harness.plants.mujoco"])
+        context.set_forkserver_preload(["harness.campaign", "harness.campaign.preload"])
     return context
 
 

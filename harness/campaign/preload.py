@@ -1,0 +1,14 @@
+"""What the campaign's fork server loads once, so that every pool worker forks with it.
+
+multiprocessing's preload can only import modules, so this one is imported for its effect:
+the harness a worker runs, and the compiled solves (controllers.mpc.solvers.load_compiled:
+~0.3 s of numba's set-up a process, which each worker paid in its first episode before).
+"""
+
+from __future__ import annotations
+
+import harness.campaign.rows  # noqa: F401 (the episode code a worker runs)
+import harness.plants.mujoco  # noqa: F401 (MuJoCo, which the analytic-only path never loads)
+from controllers.mpc.solvers import load_compiled
+
+load_compiled()

@@ -76,10 +76,13 @@ def limit_blas() -> None:
         _BLAS_LIMITED = True
 
 
-def run_chunk(configuration: Configuration, seeds: Sequence[int]) -> list[dict]:
+def run_chunk(configuration: Configuration, seeds: Sequence[int],
+              replay: bool = False) -> list[dict]:
     """The rows of `seeds` of one configuration: what a worker runs.
 
-    An episode that raises is a row with `error` set; the chunk goes on.
+    An episode that raises is a row with `error` set; the chunk goes on. With `replay`, the
+    last seed is run again on a fresh controller (replay_check; the scheduler picks the chunks,
+    schedule.replay_chunks).
 
     Returns:
       one row per seed, in order: identity columns, sweep columns, `error`, `wall_s`, the
@@ -92,7 +95,9 @@ def run_chunk(configuration: Configuration, seeds: Sequence[int]) -> list[dict]:
     except Exception as error:  # e.g. a user's module missing on a remote worker
         return [error_row(configuration, seed, one_line(error)) for seed in seeds]
     rows = [episode_row(configuration, setup, seed) for seed in seeds]
-    if _EPISODES[configuration.config_hash]:
+    # The last row must have run on a controller that had run an episode before: the chunk's
+    # own earlier seeds, or this process's earlier chunks of the configuration.
+    if replay and (len(rows) > 1 or _EPISODES[configuration.config_hash]):
         replay_check(configuration, setup, rows[-1])
     _EPISODES[configuration.config_hash] += len(rows)
     stamp = version_text(current())
@@ -104,8 +109,8 @@ def run_chunk(configuration: Configuration, seeds: Sequence[int]) -> list[dict]:
 def replay_check(configuration: Configuration, setup: Setup, row: dict) -> None:
     """Run `row`'s seed again on a fresh controller and say in row[REPLAYED] whether it gave
     the same row: a controller that keeps state across reset, or draws unseeded random
-    numbers, gives rows its replay command does not reproduce. One seed a chunk (its last,
-    after the most episodes on the reused controller), on a Setup that had run before."""
+    numbers, gives rows its replay command does not reproduce. The last seed of a chunk (after
+    the most episodes on the reused controller), on a Setup that had run before."""
     if row["error"] is not None or configuration.scenario.timing.latency == "measured":
         return  # measured latency follows the wall clock: its rows are not meant to replay
     fresh = dataclasses.replace(setup, controller=setup.make_controller())

@@ -69,6 +69,23 @@ def chunk_size(todo: int, workers: int) -> int:
     return max(1, min(MAX_CHUNK, math.ceil(todo / (4 * workers))))
 
 
+# About one episode in REPLAY_EVERY of a configuration is run again on a fresh controller (the
+# `replayed` column). It was one a chunk (~4 % of the episodes at 25 a chunk, ~4 % of a
+# campaign's time); a controller that keeps state across reset or draws unseeded numbers
+# differs on nearly every seed, so one check in a hundred episodes still flags it, at 1 %.
+REPLAY_EVERY = 100
+
+
+def replay_chunks(chunks: int, size: int) -> set[int]:
+    """Which of a configuration's `chunks` (of `size` seeds) re-run their last seed on a fresh
+    controller: one every REPLAY_EVERY episodes, away from the campaign's last chunk (whose
+    worker the others would wait for), and always at least one (the last, when there are too
+    few chunks for the stride), so that every campaign call checks every configuration."""
+    stride = max(1, round(REPLAY_EVERY / size))
+    checked = set(range(stride // 2, chunks, stride))
+    return checked or {chunks - 1}
+
+
 # A campaign's rows and its list of pending chunks live in the parent's memory: ten million
 # episodes (~2 GB of rows at ~200 B each, weeks of CPU at ~30 ms each) is beyond any use here.
 MAX_EPISODES = 10_000_000
@@ -221,11 +238,16 @@ def _execute(configs: Sequence[Configuration], seeds: range, done: set[tuple[str
 
     Returns the number of chunks whose worker died.
     """
-    pending: collections.deque[tuple[Configuration, tuple[int, ...], bool]] = collections.deque()
+    # (configuration, seeds, a re-run after a death, re-run the last seed on a fresh controller)
+    pending: collections.deque[tuple[Configuration, tuple[int, ...], bool, bool]] = (
+        collections.deque())
     for config in configs:
         todo = [s for s in seeds if (config.config_hash, s) not in done]
         size = chunk_size(len(todo), executor.workers)
-        pending += [(config, tuple(todo[i:i + size]), False) for i in range(0, len(todo), size)]
+        starts = range(0, len(todo), size)
+        checked = replay_chunks(len(starts), size)
+        pending += [(config, tuple(todo[i:i + size]), False, k in checked)
+                    for k, i in enumerate(starts)]
     total = sum(len(c[1]) for c in pending)
     if progress is not None:
         progress.start(total, skipped=len(seeds) * len(configs) - total,
@@ -233,7 +255,7 @@ def _execute(configs: Sequence[Configuration], seeds: range, done: set[tuple[str
     # Two chunks per worker in flight: none idles between chunks, and the queue of arguments
     # and results stays small however many episodes there are.
     limit = 2 * executor.workers
-    in_flight: dict[cf.Future, tuple[Configuration, tuple[int, ...], bool]] = {}
+    in_flight: dict[cf.Future, tuple[Configuration, tuple[int, ...], bool, bool]] = {}
     deaths = 0
     try:
         deaths = _loop(pending, in_flight, limit, executor, writer, progress)
@@ -303,7 +325,7 @@ def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: Cam
                 break
             chunk = pending.popleft()
             try:
-                in_flight[executor.submit(run_chunk, chunk[0], chunk[1])] = chunk
+                in_flight[executor.submit(run_chunk, chunk[0], chunk[1], chunk[3])] = chunk
             except BrokenProcessPool:
                 pending.appendleft(chunk)
                 executor.restart()
@@ -312,7 +334,7 @@ def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: Cam
         idle = _no_workers(executor, idle if not finished else None, progress)
         broken = False
         for future in finished:
-            config, chunk_seeds, retried = in_flight.pop(future)
+            config, chunk_seeds, retried, _ = in_flight.pop(future)
             try:
                 rows = future.result()
             except Exception as error:  # the worker died (or could not unpickle)
@@ -326,7 +348,7 @@ def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: Cam
             # Every chunk in flight on a broken pool has failed with it; the loop above
             # collects them as they come, then a fresh pool takes the re-runs.
             for future in cf.as_completed(list(in_flight)):
-                config, chunk_seeds, retried = in_flight.pop(future)
+                config, chunk_seeds, retried, _ = in_flight.pop(future)
                 try:
                     rows = future.result()
                 except Exception as error:
@@ -356,7 +378,7 @@ def _after_death(config: Configuration, seeds: tuple[int, ...], retried: bool,
     if progress is not None:
         progress.write(f"campaign: a worker process died running {what} ({one_line(error)}); "
                        f"re-running them once")
-    pending.extendleft((config, (seed,), True) for seed in reversed(seeds))
+    pending.extendleft((config, (seed,), True, False) for seed in reversed(seeds))
     return []
 
 

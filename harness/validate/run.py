@@ -109,7 +109,7 @@ def validate(suite: Suite, *, controller: str = DEFAULT_CONTROLLER, seeds: int |
 
 def flag_unreproduced(report: Report) -> Report:
     """Say, in each verdict's reason, when rows it was judged on did not reproduce on a fresh
-    controller (the campaign re-runs one seed per chunk, column `replayed` = 0): the verdict
+    controller (the campaign re-runs ~1 seed in 100, column `replayed` = 0): the verdict
     stands on the rows there are, but their replay commands may not show what was judged."""
     rows = report.rows
     if rows is None or REPLAYED not in rows.column_names:

@@ -1,11 +1,11 @@
 """What a campaign spends beyond its episodes: each pool worker starts with the compiled solves
-loaded, and about one episode in REPLAY_EVERY is re-run on a fresh controller, not one a
-chunk."""
+loaded, the last chunks are short (the workers finish together), and about one episode in
+REPLAY_EVERY is re-run on a fresh controller, not one a chunk."""
 
 from test_campaign_guard import quick, run
 
-from harness.campaign import REPLAYED, open_executor, schedule
-from harness.campaign.schedule import REPLAY_EVERY, replay_chunks
+from harness.campaign import MAX_CHUNK, REPLAYED, open_executor
+from harness.campaign.chunks import REPLAY_EVERY, chunk_sizes, replay_chunks
 
 
 def _compiled_solves_loaded() -> bool:
@@ -22,13 +22,22 @@ def test_a_pool_worker_starts_with_the_compiled_solves_loaded():
         assert executor.submit(_compiled_solves_loaded).result()
 
 
+def test_chunks_shrink_toward_the_end_so_that_the_workers_finish_together():
+    sizes = chunk_sizes(600, 2)
+    assert sum(sizes) == 600 and sizes[:16] == [MAX_CHUNK] * 16
+    assert sizes == sorted(sizes, reverse=True) and sizes[-7:] == [1] * 7
+    assert chunk_sizes(3, 4) == [1, 1, 1]
+
+
 def test_about_one_chunk_in_replay_every_episodes_is_checked():
-    assert replay_chunks(24, 25) == {2, 6, 10, 14, 18, 22}  # 600 seeds: 6 checks, not 22
-    assert replay_chunks(40, 25) == set(range(2, 40, 4))
-    # Too few chunks for the stride: still one check, on the last chunk.
-    assert replay_chunks(4, 2) == {3}
-    assert replay_chunks(1, 1) == {0}
-    assert replay_chunks(8, 1) == {7}
+    # The chunks holding seed number 50, 150, ...: 6 checks in 600 seeds, not one a chunk.
+    sizes = chunk_sizes(600, 2)
+    checked = replay_chunks(sizes)
+    assert len(checked) == 600 // REPLAY_EVERY and 0 not in checked
+    assert max(checked) < len(sizes) - 10  # none among the last chunks
+    # Fewer seeds than the stride: still one check, on the last chunk.
+    assert replay_chunks([2, 2, 1, 1]) == {3}
+    assert replay_chunks([1]) == {0}
 
 
 def test_a_campaign_re_runs_one_seed_in_replay_every_spread_over_its_chunks(tmp_path):
@@ -36,8 +45,8 @@ def test_a_campaign_re_runs_one_seed_in_replay_every_spread_over_its_chunks(tmp_
                                                                       "make_brake"))
     rows = result.rows.to_pylist()
     checked = sorted(r["seed"] for r in rows if r.get(REPLAYED) is not None)
-    # One worker: chunks of 25 seeds; the last seed of chunks 2, 6, 10 and 14 is re-run.
-    assert schedule.chunk_size(400, 1) == 25
-    assert checked == [74, 174, 274, 374]
+    # One worker: chunks of 25 seeds, then shorter; the last seed of the chunks holding seed
+    # 50, 150, 250 and 350 is re-run (the fourth of those chunks is 344-357).
+    assert checked == [74, 174, 274, 357]
     assert len(checked) == 400 // REPLAY_EVERY
     assert all(r[REPLAYED] == 1.0 for r in rows if r["seed"] in checked)

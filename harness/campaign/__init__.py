@@ -23,11 +23,16 @@ One idea a module, each importing only those above it:
              requested_rows, prepare_directory (configurations and code versions compared)
   executors  the process pool and Dask (the only module that imports dask or distributed)
   progress   Progress, on stderr
-  schedule   run_campaign: chunking, size checks, a dead worker's retry, CampaignResult
+  chunks     how a configuration's seeds are cut into chunks, and which re-run a seed on a
+             fresh controller
+  preload    what the fork server loads once for every pool worker (the compiled solves)
+  schedule   run_campaign: chunks to the executor, size checks, a dead worker's retry,
+             CampaignResult
   recording  campaign.rrd (imports rerun; not imported here, so a campaign needs no viewer)
   command    `python -m harness campaign`: the only module that prints or names a flag
 """
 
+from harness.campaign.chunks import MAX_CHUNK, REPLAY_EVERY, chunk_size, chunk_sizes
 from harness.campaign.configs import (
     CAMPAIGNS_DIR,
     Configuration,
@@ -76,19 +81,17 @@ from harness.campaign.rows import (
     run_chunk,
 )
 from harness.campaign.schedule import (
-    MAX_CHUNK,
     MAX_EPISODES,
     CampaignResult,
     Interrupted,
     check_budgets,
     check_size,
-    chunk_size,
     run_campaign,
 )
 from harness.seeds import MAX_SEED
 
 __all__ = [
-    "CODE_COLUMN", "REPLAYED", "Interrupted", "check_budgets",
+    "CODE_COLUMN", "REPLAYED", "REPLAY_EVERY", "Interrupted", "check_budgets", "chunk_sizes",
     "ARRAYS", "CAMPAIGNS_DIR", "DIVERGED_COLUMNS", "FLUSH_ROWS", "FLUSH_SECONDS", "IDENTITY",
     "LOCK", "MANIFEST", "MAX_CHUNK", "MAX_EPISODES", "MAX_SEED", "PATH", "RECORDING",
     "RESULTS", "SUCCESS_RADIUS", "SUMMARY", "CampaignExecutor", "CampaignResult",

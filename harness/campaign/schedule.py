@@ -6,7 +6,7 @@ from __future__ import annotations
 import collections
 import concurrent.futures as cf
 import contextlib
-import math
+import itertools
 import os
 import tempfile
 import time
@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pyarrow as pa
 
+from harness.campaign.chunks import chunk_sizes, replay_chunks
 from harness.campaign.configs import Configuration
 from harness.campaign.dataset import (
     FLUSH_ROWS,
@@ -33,10 +34,6 @@ from harness.campaign.progress import Progress
 from harness.campaign.rows import REPLAYED, SUCCESS_RADIUS, error_row, run_chunk
 from harness.errors import ParameterError, one_line
 from harness.seeds import seed_range
-
-# A chunk is at most this many seeds: big enough that scheduling costs nothing next to the
-# episodes, small enough that a kill loses little and the progress bar moves.
-MAX_CHUNK = 25
 
 
 @dataclass(frozen=True)
@@ -62,28 +59,6 @@ class CampaignResult:
     episodes_run: int
     elapsed_s: float
     worker_deaths: int
-
-
-def chunk_size(todo: int, workers: int) -> int:
-    """About four chunks per worker per configuration, so the last ones balance the load."""
-    return max(1, min(MAX_CHUNK, math.ceil(todo / (4 * workers))))
-
-
-# About one episode in REPLAY_EVERY of a configuration is run again on a fresh controller (the
-# `replayed` column). It was one a chunk (~4 % of the episodes at 25 a chunk, ~4 % of a
-# campaign's time); a controller that keeps state across reset or draws unseeded numbers
-# differs on nearly every seed, so one check in a hundred episodes still flags it, at 1 %.
-REPLAY_EVERY = 100
-
-
-def replay_chunks(chunks: int, size: int) -> set[int]:
-    """Which of a configuration's `chunks` (of `size` seeds) re-run their last seed on a fresh
-    controller: one every REPLAY_EVERY episodes, away from the campaign's last chunk (whose
-    worker the others would wait for), and always at least one (the last, when there are too
-    few chunks for the stride), so that every campaign call checks every configuration."""
-    stride = max(1, round(REPLAY_EVERY / size))
-    checked = set(range(stride // 2, chunks, stride))
-    return checked or {chunks - 1}
 
 
 # A campaign's rows and its list of pending chunks live in the parent's memory: ten million
@@ -243,11 +218,11 @@ def _execute(configs: Sequence[Configuration], seeds: range, done: set[tuple[str
         collections.deque())
     for config in configs:
         todo = [s for s in seeds if (config.config_hash, s) not in done]
-        size = chunk_size(len(todo), executor.workers)
-        starts = range(0, len(todo), size)
-        checked = replay_chunks(len(starts), size)
-        pending += [(config, tuple(todo[i:i + size]), False, k in checked)
-                    for k, i in enumerate(starts)]
+        sizes = chunk_sizes(len(todo), executor.workers)
+        checked = replay_chunks(sizes)
+        ends = itertools.accumulate(sizes)
+        pending += [(config, tuple(todo[end - size:end]), False, k in checked)
+                    for k, (size, end) in enumerate(zip(sizes, ends, strict=True))]
     total = sum(len(c[1]) for c in pending)
     if progress is not None:
         progress.start(total, skipped=len(seeds) * len(configs) - total,

@@ -159,3 +159,19 @@ def test_final_is_the_last_state_of_propagate_with_gusts():
                                    atol=1e-12)
     no_gust = model.final(x, u, kick, 60, True)
     assert np.abs(model.final(x, u, kick, 60, True, gust) - no_gust).max() > 1e-4
+
+
+def test_a_held_force_written_once_steps_as_the_control_array_does_to_the_bit():
+    """A hold with no gust writes its control and kick force into MuJoCo's inputs once and
+    rolls out without a control array; the control-array path (which a gust takes) sets the
+    same inputs before every step: the same states, bit for bit, hold after hold."""
+    rng = np.random.default_rng(7)
+    plants = [MujocoPlant(MODELS_DIR / "point_mass.xml", dt=0.1, timestep=H) for _ in range(2)]
+    plants[1]._lean = False  # the control-array path
+    for plant in plants:
+        plant.reset(np.array([0.0, 0.0, 0.5, -0.5]))
+    for _ in range(5):
+        u, kick = rng.uniform(-1, 1, 2), rng.normal(0.0, 0.3, 4)
+        held, arrayed = (plant.advance(u, kick, 100) for plant in plants)
+        assert held.tobytes() == arrayed.tobytes()
+    assert plants[0].state().tobytes() == plants[1].state().tobytes()

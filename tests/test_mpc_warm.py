@@ -204,3 +204,16 @@ def test_mpc_nominal_final_state_is_unchanged(task):
 def test_warm_start_option_names_the_key():
     with pytest.raises(ValueError, match="mpc.warm_start"):
         dataclasses.replace(MPCConfig(), warm_start="yes")
+
+
+def test_a_shifted_warm_start_repeats_the_last_step_and_its_cached_index_is_read_only():
+    """WarmStart.shifted's index is built once per (steps, N) and shared: nobody may write it."""
+    from controllers.mpc.solvers import WarmStart, _shift_index
+
+    controls, multipliers = np.arange(20.0).reshape(10, 2), np.arange(10.0)
+    for steps in (1, 3, 9, 12):
+        shifted = WarmStart(controls, multipliers).shifted(steps)
+        tail = [min(steps + i, 9) for i in range(10)]
+        assert shifted.controls.tolist() == controls[tail].tolist()
+        assert shifted.multipliers.tolist() == multipliers[tail].tolist()
+    assert not _shift_index(1, 10).flags.writeable

@@ -4,6 +4,7 @@ program, warm-started from the previous step when that can be certified) and the
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -55,8 +56,17 @@ class WarmStart:
         its last control (and multiplier) repeated for the steps it did not plan."""
         if steps == 0:
             return self
-        tail = np.arange(steps, steps + len(self.multipliers)).clip(max=len(self.multipliers) - 1)
+        tail = _shift_index(steps, len(self.multipliers))
         return WarmStart(self.controls[tail], self.multipliers[tail])
+
+
+@functools.lru_cache(maxsize=64)
+def _shift_index(steps: int, n: int) -> np.ndarray:
+    """[steps, ..., n - 1, n - 1, ...] (n,): built once per (steps, n), since every control step
+    shifts by the same one interval and np.clip's per-call set-up cost more than the copy."""
+    index = np.minimum(np.arange(steps, steps + n), n - 1)
+    index.flags.writeable = False
+    return index
 
 
 class Solver(Protocol):

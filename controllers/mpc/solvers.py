@@ -4,6 +4,7 @@ program, warm-started from the previous step when that can be certified) and the
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -55,8 +56,17 @@ class WarmStart:
         its last control (and multiplier) repeated for the steps it did not plan."""
         if steps == 0:
             return self
-        tail = np.arange(steps, steps + len(self.multipliers)).clip(max=len(self.multipliers) - 1)
+        tail = _shift_index(steps, len(self.multipliers))
         return WarmStart(self.controls[tail], self.multipliers[tail])
+
+
+@functools.lru_cache(maxsize=64)
+def _shift_index(steps: int, n: int) -> np.ndarray:
+    """[steps, ..., n - 1, n - 1, ...] (n,): built once per (steps, n), since every control step
+    shifts by the same one interval and np.clip's per-call set-up cost more than the copy."""
+    index = np.minimum(np.arange(steps, steps + n), n - 1)
+    index.flags.writeable = False
+    return index
 
 
 class Solver(Protocol):
@@ -216,3 +226,18 @@ def make_solver(task: Task, config: MPCConfig) -> Solver:
     if config.backend == "clarabel":
         return ClarabelSolver(problem, offset=config.offset_free)
     return CvxpySolver(task, config, problem)
+
+
+def load_compiled() -> None:
+    """Load the compiled solves (numba, from their on-disk cache) into this process.
+
+    Their first call in a process costs ~0.3 s, nearly all numba's own set-up; a process that
+    forks workers (the campaign's fork server) calls this once, so that every worker starts
+    with them loaded instead of paying it in its first episode. Solves nothing that matters:
+    the default task's problem, each kernel once (the warm path, its offset-free variant, and
+    the refinement the cold path ends in).
+    """
+    problem = condense(Task(), MPCConfig())
+    ClarabelSolver(problem, offset=True)  # loads the warm path and its offset-free variant
+    N = problem.horizon
+    polish(problem, np.zeros(2 * N), np.zeros(2 * N), np.zeros(N))

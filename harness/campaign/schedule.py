@@ -6,7 +6,7 @@ from __future__ import annotations
 import collections
 import concurrent.futures as cf
 import contextlib
-import math
+import itertools
 import os
 import tempfile
 import time
@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pyarrow as pa
 
+from harness.campaign.chunks import chunk_sizes, replay_chunks
 from harness.campaign.configs import Configuration
 from harness.campaign.dataset import (
     FLUSH_ROWS,
@@ -33,10 +34,6 @@ from harness.campaign.progress import Progress
 from harness.campaign.rows import REPLAYED, SUCCESS_RADIUS, error_row, run_chunk
 from harness.errors import ParameterError, one_line
 from harness.seeds import seed_range
-
-# A chunk is at most this many seeds: big enough that scheduling costs nothing next to the
-# episodes, small enough that a kill loses little and the progress bar moves.
-MAX_CHUNK = 25
 
 
 @dataclass(frozen=True)
@@ -62,11 +59,6 @@ class CampaignResult:
     episodes_run: int
     elapsed_s: float
     worker_deaths: int
-
-
-def chunk_size(todo: int, workers: int) -> int:
-    """About four chunks per worker per configuration, so the last ones balance the load."""
-    return max(1, min(MAX_CHUNK, math.ceil(todo / (4 * workers))))
 
 
 # A campaign's rows and its list of pending chunks live in the parent's memory: ten million
@@ -221,11 +213,16 @@ def _execute(configs: Sequence[Configuration], seeds: range, done: set[tuple[str
 
     Returns the number of chunks whose worker died.
     """
-    pending: collections.deque[tuple[Configuration, tuple[int, ...], bool]] = collections.deque()
+    # (configuration, seeds, a re-run after a death, re-run the last seed on a fresh controller)
+    pending: collections.deque[tuple[Configuration, tuple[int, ...], bool, bool]] = (
+        collections.deque())
     for config in configs:
         todo = [s for s in seeds if (config.config_hash, s) not in done]
-        size = chunk_size(len(todo), executor.workers)
-        pending += [(config, tuple(todo[i:i + size]), False) for i in range(0, len(todo), size)]
+        sizes = chunk_sizes(len(todo), executor.workers)
+        checked = replay_chunks(sizes)
+        ends = itertools.accumulate(sizes)
+        pending += [(config, tuple(todo[end - size:end]), False, k in checked)
+                    for k, (size, end) in enumerate(zip(sizes, ends, strict=True))]
     total = sum(len(c[1]) for c in pending)
     if progress is not None:
         progress.start(total, skipped=len(seeds) * len(configs) - total,
@@ -233,7 +230,7 @@ def _execute(configs: Sequence[Configuration], seeds: range, done: set[tuple[str
     # Two chunks per worker in flight: none idles between chunks, and the queue of arguments
     # and results stays small however many episodes there are.
     limit = 2 * executor.workers
-    in_flight: dict[cf.Future, tuple[Configuration, tuple[int, ...], bool]] = {}
+    in_flight: dict[cf.Future, tuple[Configuration, tuple[int, ...], bool, bool]] = {}
     deaths = 0
     try:
         deaths = _loop(pending, in_flight, limit, executor, writer, progress)
@@ -272,7 +269,7 @@ def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: Cam
                 break
             chunk = pending.popleft()
             try:
-                in_flight[executor.submit(run_chunk, chunk[0], chunk[1])] = chunk
+                in_flight[executor.submit(run_chunk, chunk[0], chunk[1], chunk[3])] = chunk
             except BrokenProcessPool:
                 pending.appendleft(chunk)
                 executor.restart()
@@ -281,7 +278,7 @@ def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: Cam
         idle = no_workers(executor, idle if not finished else None, progress)
         broken = False
         for future in finished:
-            config, chunk_seeds, retried = in_flight.pop(future)
+            config, chunk_seeds, retried, _ = in_flight.pop(future)
             try:
                 rows = future.result()
             except Exception as error:  # the worker died (or could not unpickle)
@@ -295,7 +292,7 @@ def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: Cam
             # Every chunk in flight on a broken pool has failed with it; the loop above
             # collects them as they come, then a fresh pool takes the re-runs.
             for future in cf.as_completed(list(in_flight)):
-                config, chunk_seeds, retried = in_flight.pop(future)
+                config, chunk_seeds, retried, _ = in_flight.pop(future)
                 try:
                     rows = future.result()
                 except Exception as error:
@@ -325,7 +322,7 @@ def _after_death(config: Configuration, seeds: tuple[int, ...], retried: bool,
     if progress is not None:
         progress.write(f"campaign: a worker process died running {what} ({one_line(error)}); "
                        f"re-running them once")
-    pending.extendleft((config, (seed,), True) for seed in reversed(seeds))
+    pending.extendleft((config, (seed,), True, False) for seed in reversed(seeds))
     return []
 
 

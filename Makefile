@@ -52,7 +52,7 @@ bench-record: $(VENV)/.installed
 bench-campaign: $(VENV)/.installed
 	$(PY) benchmarks/campaign.py
 
-# Failure search against exact answers and a 1e5-episode Monte Carlo campaign (~20 min).
+# Failure search against exact answers and a 4e5-episode Monte Carlo campaign (~15 min).
 bench-failures: $(VENV)/.installed
 	$(PY) benchmarks/failures.py
 

@@ -1,12 +1,12 @@
 """Failure search against exact answers and plain Monte Carlo, and a search row's cost.
 
-    .venv/bin/python benchmarks/failures.py [--part exact|mpc|rows|all] [--mc 100000]
+    .venv/bin/python benchmarks/failures.py [--part exact|mpc|rows|all] [--mc 400000]
 
 exact: the open-loop plan on the ideal model, R = 30 m, where P(||p|| > R) = exp(-R^2 /
   (2 sigma^2)) = 2.80e-5 and beta = R / sigma = 4.579 (sigma^2 = 0.1 dt^2 sum_{m<=50} m^2):
   `estimate` (cross entropy, then subset sampling, 10 000 episodes) over --repeats seeds, and
   `falsify` (300).
-mpc: the seed's MPC in the seed's wind (ideal model: 1e5 MuJoCo episodes take ~40 min on two
+mpc: the seed's MPC in the seed's wind (ideal model: 4e5 MuJoCo episodes take ~2.5 h on two
   cores): one plain Monte Carlo campaign of --mc episodes, read at 5, 8 and 10 m of final
   error, against estimates (cross entropy, subset sampling) of 10 000 episodes each;
   falsify's design point at 8 m.
@@ -130,7 +130,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--part", choices=("exact", "mpc", "rows", "all"), default="all")
     parser.add_argument("--repeats", type=int, default=10)
-    parser.add_argument("--mc", type=int, default=100_000)
+    parser.add_argument("--mc", type=int, default=400_000)
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     from threadpoolctl import threadpool_limits

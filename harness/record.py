@@ -56,8 +56,9 @@ def _bounds(runs: list[Run]) -> rrb.VisualBounds2D:
                                    run.scenario.task.x_goal[None, :2]]) for run in runs])
     low, high = points.min(axis=0), points.max(axis=0)
     margin = 0.1 * max(high - low) + 0.5
+    # In the view's frame, where the world is mirrored in y (record_entities.log_run).
     return rrb.VisualBounds2D(x_range=[low[0] - margin, high[0] + margin],
-                              y_range=[low[1] - margin, high[1] + margin])
+                              y_range=[-high[1] - margin, -low[1] + margin])
 
 
 def _run_views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bool) -> list:
@@ -75,7 +76,8 @@ def _run_views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bo
     trail = rrb.VisibleTimeRange("sim_time", start=rrb.TimeRangeBoundary.infinite(),
                                  end=rrb.TimeRangeBoundary.cursor_relative())
     world = rrb.Spatial2DView(
-        name=f"{title}: {shown}", origin=f"{base}/world", visual_bounds=bounds,
+        name=f"{title}: {shown}", origin=base or "/", contents="$origin/world/**",
+        visual_bounds=bounds,
         overrides={f"{base}/world/path": rrb.VisibleTimeRanges([trail])})
     control = rrb.TimeSeriesView(name=f"{run.scenario.name}: u_x, u_y, ||u|| and a_max",
                                  origin=f"{base}/control")

@@ -48,6 +48,11 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
     call_time = rr.TimeColumn("sim_time", duration=episode.times)
     call_step = rr.TimeColumn("step", sequence=np.arange(len(episode.times)))
     positions = episode.physics_states[:, :2]
+    # Rerun's 2-D views draw +y down (rerun-io/rerun#1387: no view coordinates for 2-D), which
+    # showed every path upside down against the report's figures. The world is drawn through a
+    # mirror in y instead, into the view's origin (the run's root): +y is up on screen, and the
+    # logged positions stay the physics' own.
+    recording.log(f"{root}/world", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
 
     # 2-D world: static references, the path at physics rate (shown as a trail up to the time
     # cursor), then what changes at each controller call: robot, arrows, MPC horizon.

@@ -520,3 +520,14 @@ def test_the_offset_free_estimate_is_drawn_beside_the_push_it_estimates(tmp_path
     write_recording(tmp_path / "plain.rrd", [plain])
     batches, _ = read(tmp_path / "plain.rrd")
     assert not any(entity.startswith(("/disturbance", "/world/push")) for entity in batches)
+
+
+def test_the_world_is_mirrored_in_y_so_that_up_is_up(recording, mpc_run):
+    """Rerun draws a 2-D view's +y down: the world entity carries a y mirror into the view's
+    origin (the run's root), and the logged positions are the physics' own, unmirrored."""
+    batches, _ = read(recording)
+    scales = [v for c in batches["/world"] for n in c.to_record_batch().schema.names
+              if n.endswith("scale") for v in c.to_record_batch().column(n).to_pylist()]
+    assert scales and all(np.allclose(s, [[1.0, -1.0, 1.0]]) for s in scales)
+    path = np.array(column(batches["/world/path"], "Points2D:positions")).reshape(-1, 2)
+    np.testing.assert_array_equal(path, mpc_run.episode.physics_states[:, :2].astype(np.float32))

@@ -24,7 +24,7 @@ from harness.commands.outputs import Outputs
 from harness.commands.run import command_compare, command_run
 from harness.commands.scenarios import command_list, command_show
 from harness.conformance import DEFAULT_TOLERANCE
-from harness.errors import ControllerError, UsageError
+from harness.errors import ControllerError, EstimateError, UsageError
 from harness.search.command import estimate_command, falsify_command
 from harness.seeds import seed_problem
 from harness.validate.command import command as validate_command
@@ -36,6 +36,7 @@ from harness.validate.command import command as validate_command
 ERRORS: tuple[tuple[tuple[type[BaseException], ...], str, int], ...] = (
     ((UsageError, ValueError, FileNotFoundError, TrajectoryError), "error", 2),
     ((ControllerError,), "controller error", 1),
+    ((EstimateError,), "estimate failed", 1),
     ((OSError,), "error", 2),
 )
 INTERRUPTED = 130

@@ -36,6 +36,10 @@ def flags_named(flags: Mapping[str, str]) -> Iterator[None]:
         raise UsageError(error.worded(flags)) from None
 
 
+class EstimateError(Exception):
+    """An estimator ran but could not give an estimate (not bad input): one line, exit 1."""
+
+
 class OutputError(ValueError):
     """A result file cannot be written: the message names the file and why, in one line."""
 

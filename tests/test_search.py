@@ -341,3 +341,35 @@ def test_cross_entropy_on_the_real_plant(executor):
     assert found.reached and found.episodes == 1500
     assert "2-dimensional subspace" in found.method
     assert abs(math.log(found.probability / exact)) < 3 * found.cov
+
+
+INTERRUPTED_SUBSET = """
+import math, signal, sys
+sys.path.insert(0, "tests")
+from test_search import Linear
+from harness.search.estimate import estimate
+
+class Interrupted(Linear):
+    def margins(self, Y):
+        if self.episodes >= 600:  # within OpenTURNS' run, as a Ctrl-C would land
+            signal.raise_signal(signal.SIGINT)
+        return super().margins(Y)
+
+try:
+    estimate(Interrupted("final_position_error > 30", budget=3000), method="subset")
+except KeyboardInterrupt:
+    print("interrupted")
+"""
+
+
+def test_ctrl_c_during_subset_sampling_is_a_keyboard_interrupt_not_an_abort():
+    """OpenTURNS' PythonFunction installs its own SIGINT handler around each call, whose C++
+    exception nothing catches: the process aborted (SIGABRT) instead of stopping. In a child
+    process, since the failure mode is the process dying."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    done = subprocess.run([sys.executable, "-c", INTERRUPTED_SUBSET], capture_output=True,
+                          text=True, timeout=120, cwd=Path(__file__).resolve().parent.parent)
+    assert done.returncode == 0 and done.stdout.strip() == "interrupted", done.stderr[-2000:]

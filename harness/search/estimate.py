@@ -16,12 +16,16 @@ the interval covering in 93 %. Importance sampling in the subspace: sd 0.049, 10
 
 from __future__ import annotations
 
+import contextlib
 import math
+import signal
+import threading
 from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.stats import binomtest
 
+from harness.errors import EstimateError
 from harness.search.importance import NoSubspace, subspace_estimate
 from harness.search.points import BudgetExhausted, Evaluator
 
@@ -166,12 +170,21 @@ def _subset(evaluator: Evaluator, seed: int, level_size: int, prior: int = 0) ->
 
     raised: list[BaseException] = []
 
+    inside = [False]  # in our batch (Python frames), where an interrupt may be raised
+
     def batch(X):
+        inside[0] = True
         try:
+            _interrupt.reclaim()
+            _interrupt.check()
             return np.asarray(margins(np.asarray(X)))[:, None]
-        except Exception as error:  # OpenTURNS turns it into a RuntimeError with its trace
+        except BaseException as error:
+            # OpenTURNS turns an Exception into a RuntimeError with its trace; ours is kept
+            # and raised again once OpenTURNS has returned (an interrupt too: see _Interrupt).
             raised.append(error)
-            raise
+            raise RuntimeError("stopped by the harness") from None
+        finally:
+            inside[0] = False
 
     function = ot.PythonFunction(dimension, 1, func_sample=batch)
     output = ot.CompositeRandomVector(function, ot.RandomVector(ot.Normal(dimension)))
@@ -180,7 +193,8 @@ def _subset(evaluator: Evaluator, seed: int, level_size: int, prior: int = 0) ->
     # Levels the budget allows: OpenTURNS runs level_size episodes at each (the first draws
     # them, the later ones move every chain one Metropolis step).
     p0 = CONDITIONAL_PROBABILITY
-    levels = evaluator.left // level_size
+    # At most 300 levels: p0^levels stays a positive double (OpenTURNS refuses 0).
+    levels = min(evaluator.left // level_size, 300)
     if levels < 2:
         raise ValueError(f"budget {evaluator.left} holds less than two subset levels of "
                          f"{level_size} episodes; raise the budget or lower the level size")
@@ -189,25 +203,32 @@ def _subset(evaluator: Evaluator, seed: int, level_size: int, prior: int = 0) ->
     # Batches of BLOCK episodes for the executors. Not the whole level in one block: with a
     # block of N, OpenTURNS' chains mix far worse (measured on the exact case: relative error
     # sd 1.06 against 0.26 for any block of 1 to 200, which all give the same estimate).
-    block = math.gcd(level_size, BLOCK)
+    block = max(d for d in range(1, min(BLOCK, level_size) + 1) if level_size % d == 0)
     algorithm.setBlockSize(block)
     algorithm.setMaximumOuterSampling(level_size // block)
     algorithm.setMinimumProbability(p0 ** levels)
     method = (f"subset sampling (OpenTURNS), {level_size} episodes a level, p0 = {p0:g}")
     try:
-        algorithm.run()
+        with _interrupt.deferred(inside):
+            algorithm.run()
     except BudgetExhausted:
         return _unreached(evaluator, seen[0], method, p0, levels)
-    except RuntimeError as error:
+    except (RuntimeError, TypeError) as error:
         if raised:  # ours (a metric an episode does not report, a controller's error): as is
             if isinstance(raised[0], BudgetExhausted):
                 return _unreached(evaluator, seen[0], method, p0, levels)
             raise raised[0] from None
         # OpenTURNS stops below the minimum probability (all the levels the budget holds) by
-        # raising; anything else it raises is not ours to hide.
-        if "too small" not in str(error):
-            raise
-        return _unreached(evaluator, seen[0], method, p0, levels)
+        # raising.
+        if "too small" in str(error):
+            return _unreached(evaluator, seen[0], method, p0, levels)
+        # Anything else is OpenTURNS refusing what the margins made of its levels (ties: a
+        # margin held at one value in most episodes leaves a level's variance negative): no
+        # estimate, said in one line; the rows run so far stay in the dataset.
+        raise EstimateError(f"subset sampling failed after {evaluator.episodes} episodes: "
+                            f"OpenTURNS: {_first_line(error)} (a margin with many equal "
+                            f"values, such as a requirement's minimum held at t = 0, defeats "
+                            f"its levels; try --method mc)") from None
     result = algorithm.getResult()
     thresholds = tuple(float(t) for t in algorithm.getThresholdPerStep())
     p = float(result.getProbabilityEstimate())
@@ -227,6 +248,55 @@ def _subset(evaluator: Evaluator, seed: int, level_size: int, prior: int = 0) ->
     return Estimate(probability=p, ci=(p / spread, p * spread), cov=cov,
                     episodes=evaluator.episodes, failures_seen=seen[0], method=method,
                     levels=thresholds)
+
+
+class _Interrupt:
+    """Ctrl-C while OpenTURNS runs: raised at once inside our batch callback (Python frames,
+    caught there and passed on as above), else held until the next batch starts or OpenTURNS
+    returns."""
+
+    def __init__(self):
+        self.pending = False
+        self.inside: list[bool] = [False]
+
+    def check(self) -> None:
+        if self.pending:
+            self.pending = False
+            raise KeyboardInterrupt
+
+    def _handler(self, signum, frame) -> None:
+        if self.inside[0]:
+            raise KeyboardInterrupt
+        self.pending = True
+
+    def reclaim(self) -> None:
+        """Ours again: OpenTURNS' PythonFunction installs its own SIGINT handler around each
+        call, which throws a C++ InterruptionException that nothing catches (the process
+        aborts). Python's handler, set here, makes it an exception of our frames."""
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, self._handler)
+
+    @contextlib.contextmanager
+    def deferred(self, inside: list[bool]):
+        if threading.current_thread() is not threading.main_thread():
+            yield  # signals reach the main thread only
+            return
+        self.inside, self.pending = inside, False
+        previous = signal.signal(signal.SIGINT, self._handler)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
+        if self.pending:  # arrived after the last batch
+            raise KeyboardInterrupt
+
+
+_interrupt = _Interrupt()
+
+
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip().splitlines()
+    return text[0] if text else type(error).__name__
 
 
 class _Offset:

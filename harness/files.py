@@ -21,6 +21,7 @@ import math
 import os
 import re
 import stat
+import sys
 import tempfile
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -49,6 +50,23 @@ def _through_process_fd(path: str | os.PathLike) -> bool:
         current = os.path.join(os.path.dirname(current), os.readlink(current))
         current = os.path.normpath(current)
     return False
+
+
+def _own_descriptor(path: str | os.PathLike) -> int | None:
+    """N when `path` names this process's descriptor N (/dev/stdout, /dev/fd/N,
+    /proc/self/fd/N), else None. Written through N itself: a new descriptor opened on it would
+    have its own offset, and over a shell's `> file` overwrite what was printed there."""
+    current = os.path.abspath(path)
+    own = ("/proc/self/fd/", f"/proc/{os.getpid()}/fd/", "/dev/fd/")
+    for _ in range(40):
+        for prefix in own:
+            if current.startswith(prefix) and current[len(prefix):].isdigit():
+                return int(current[len(prefix):])
+        if not os.path.islink(current):
+            return None
+        current = os.path.normpath(os.path.join(os.path.dirname(current),
+                                                os.readlink(current)))
+    return None
 
 
 def _target(path: str | os.PathLike, label: str | None) -> tuple[Path, bool]:
@@ -172,8 +190,20 @@ def write_bytes(path: str | os.PathLike, data: bytes, *, label: str | None = Non
     Raises:
       OutputError: any OSError on the way, or a short file; the message names `path`.
     """
-    target, by_rename = _target(path, label)
     where = _describe(path, label)
+    descriptor = _own_descriptor(path)
+    if descriptor is not None:
+        for stream in (sys.stdout, sys.stderr):  # what was printed before comes first
+            with contextlib.suppress(Exception):
+                stream.flush()
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(descriptor, view):]
+        except OSError as error:
+            raise OutputError(f"cannot write {where}: {_reason(error)}") from None
+        return Path(path)
+    target, by_rename = _target(path, label)
     try:
         if not by_rename:
             _write_through(target, data, where)

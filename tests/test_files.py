@@ -138,3 +138,18 @@ def test_json_ready_replaces_non_finite_numbers_and_names_them():
     data, replaced = json_ready({"a": 1.0, "b": float("inf"), "c": {"d": [0.0, float("nan")]}})
     assert data == {"a": 1.0, "b": None, "c": {"d": [0.0, None]}}
     assert replaced == {"b": "inf", "c.d[1]": "nan"}
+
+
+def test_json_to_dev_stdout_redirected_to_a_file_keeps_what_was_printed(tmp_path):
+    """`--json /dev/stdout > out.txt`: a new descriptor on /dev/stdout has its own offset 0 and
+    wrote the JSON over the lines printed before it (and the next print over the JSON). Written
+    through descriptor 1 itself, the file holds the lines, then the JSON, then the rest."""
+    import subprocess
+    import sys
+
+    script = ("import sys; from harness.files import write_text; print('before'); "
+              "write_text('/dev/stdout', '{\"a\": 1}\\n'); print('after')")
+    out = tmp_path / "out.txt"
+    with open(out, "w") as stream:
+        subprocess.run([sys.executable, "-c", script], stdout=stream, check=True)
+    assert out.read_text() == 'before\n{"a": 1}\nafter\n'

@@ -76,6 +76,10 @@ def _prepared(configuration, failure: Failure, budget: int, workers: int | None,
     if budget > MAX_EPISODES:
         raise ValueError(f"--budget {budget} is over the limit of {MAX_EPISODES} episodes a "
                          f"search holds (a campaign's too)")
+    if layout(configuration.scenario).n_active == 0:
+        raise ValueError(f"{configuration.label}: no random number moves this scenario (no "
+                         f"wind kicks, gusts or sensor noise), so there is no failing weather "
+                         f"to search for: every episode is the same one (run it)")
     for text in requirements.warnings(configuration.scenario):
         print(f"{PROG}: warning: {text}", file=sys.stderr)
     try:
@@ -243,7 +247,7 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
                      outputs=None) -> int:
     """`python -m harness estimate`; `outputs` as falsify's."""
     from harness.campaign import open_executor
-    from harness.search.estimate import METHODS, estimate
+    from harness.search.estimate import METHODS, MIN_LEVEL, estimate
 
     if method not in METHODS:
         raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
@@ -251,11 +255,16 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
     scenario = configuration.scenario
     failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
     _prepared(configuration, failure, budget, workers, seed, worker_timeout)
-    if level_size is not None and not (isinstance(level_size, int) and 2 <= level_size
+    if method != "mc" and budget < 2 * MIN_LEVEL:
+        raise ValueError(f"--budget {budget} is too small for --method {method}: two levels "
+                         f"of {MIN_LEVEL} episodes at least (or --method mc)")
+    if level_size is not None and method == "mc":
+        raise ValueError("--level-size is for --method ce and subset; plain Monte Carlo has "
+                         "no levels")
+    if level_size is not None and not (isinstance(level_size, int) and MIN_LEVEL <= level_size
                                        <= budget // 2):
-        raise ValueError(f"--level-size must be an integer from 2 to --budget / 2 "
-                         f"({budget // 2}: two levels at least), got "
-                         f"{level_size!r}")
+        raise ValueError(f"--level-size must be an integer from {MIN_LEVEL} to --budget / 2 "
+                         f"({budget // 2}: two levels at least), got {level_size!r}")
     words = _replay_words(name, overrides, sim, controller, requires)
     directory = _directory(out, "estimate", name,
                            [*words, fails, budget, method, seed, level_size])

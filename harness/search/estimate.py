@@ -34,6 +34,10 @@ CONDITIONAL_PROBABILITY = 0.1  # p0 of each subset level (see the module doc)
 PROPOSAL_RANGE = 2.0  # of the Metropolis proposal, standard deviations
 LEVELS = 5  # levels the default budget is split into: P down to p0^5 = 1e-5
 CE_LEVELS = 10  # cross entropy's first level and each adaptation: budget / CE_LEVELS
+# Episodes a level holds at least (`estimate --level-size`): below it OpenTURNS refuses (< 10)
+# or its level statistics degenerate (a level of 10 gave an interval of zero width that missed
+# the truth), and cross entropy has too few points below its quantile to fit a density to.
+MIN_LEVEL = 100
 MC_BATCH = 1000  # Monte Carlo episodes per batch handed to the executor
 BLOCK = 200  # subset sampling's episodes per batch (see _subset)
 Z95 = 1.959963984540054
@@ -79,10 +83,12 @@ def estimate(evaluator: Evaluator, *, method: str = "ce", seed: int = 0,
     if method == "mc":
         return _monte_carlo(evaluator, seed)
     if method == "ce":
-        # Budget / CE_LEVELS, but at least 300 where the budget holds 5 levels of it: a level
+        # Budget / CE_LEVELS, but at least 300 where the budget holds 5 levels of it (and
+        # MIN_LEVEL always): a level
         # of 150 leaves 15 points to fit a density to, and its intervals cover less (measured
         # on the exact case at R = 20, 1 500 episodes, 100 seeds: 86 % against 93 % at 300).
-        default = max(min(300, evaluator.budget // 5), evaluator.budget // CE_LEVELS)
+        default = max(MIN_LEVEL, min(300, evaluator.budget // 5),
+                      evaluator.budget // CE_LEVELS)
         return _cross_entropy(evaluator, seed, level_size or default)
     return _subset(evaluator, seed, level_size or max(100, evaluator.budget // LEVELS))
 

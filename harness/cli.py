@@ -125,8 +125,9 @@ def _parser() -> argparse.ArgumentParser:
                           help="ce: cross-entropy importance sampling in the failure's "
                           "subspace (default); subset: subset sampling; mc: plain Monte Carlo")
     estimate.add_argument("--level-size", type=int, metavar="N",
-                          help="episodes per level: ce's (default budget / 10) or subset "
-                          "sampling's (default budget / 5)")
+                          help="episodes per level, from 100: ce's (default budget / 10, "
+                          "and 300 where the budget holds 5 such levels) or subset sampling's "
+                          "(default budget / 5)")
     view = commands.add_parser("view", help="serve a report directory or an .rrd on "
                                "127.0.0.1 with Rerun's web viewer (Ctrl-C stops)")
     view.add_argument("path", metavar="DIR|FILE.rrd")

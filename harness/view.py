@@ -37,6 +37,7 @@ import sys
 import threading
 import time
 import urllib.parse
+import warnings
 from pathlib import Path
 
 HOST = "127.0.0.1"
@@ -211,10 +212,12 @@ def check_path(path: str | os.PathLike) -> Path:
     from harness.record import with_active_blueprint
 
     try:
-        with_active_blueprint(path)
+        with warnings.catch_warnings():  # Rerun's own, about a foreign file's format
+            warnings.simplefilter("ignore")
+            with_active_blueprint(path)
     except (ValueError, OSError) as error:
-        raise ViewError(f"{path} is not a readable Rerun recording: "
-                        f"{' '.join(str(error).split())}") from None
+        reason = " ".join(str(error).split()).removeprefix(f"{path}: ")
+        raise ViewError(f"{path} is not a readable Rerun recording ({reason})") from None
     return path
 
 

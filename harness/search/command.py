@@ -302,8 +302,8 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
             head = (f"  P < {found.probability:.3g} (not an estimate: the levels the budget holds "
                     f"did not reach the failure domain; raise --budget)")
         # Only plain Monte Carlo draws by frequency: the other methods aim at the failures.
-        aimed = "" if method == "mc" else (" (drawn where failures are likely, not by "
-                                           "frequency)")
+        aimed = "" if "plain Monte Carlo" in found.method else (
+            " (drawn where failures are likely, not by frequency)")
         lines = [f"estimate {name}: P({fails})", head,
                  f"  {found.episodes} episodes, {found.failures_seen} failed{aimed}, "
                  f"{elapsed:.1f} s; {found.method}", f"  wrote {parts.directory}"]

@@ -99,10 +99,10 @@ def _cross_entropy(evaluator: Evaluator, seed: int, level_size: int) -> Estimate
         sampled = subspace_estimate(evaluator, margins, seed, level_size)
     except NoSubspace as why:
         left, reason = evaluator.left, str(why)
-        if left < 4:
+        if left < 20:  # two levels of OpenTURNS' least (10)
             raise ValueError(f"budget {evaluator.budget} is too small for cross-entropy "
                              f"sampling ({reason}); raise it or use --method subset") from None
-        found = _subset(evaluator, seed, max(2, min(100, left // 2), left // LEVELS),
+        found = _subset(evaluator, seed, max(min(MIN_LEVEL, left // 2), left // LEVELS),
                         prior=seen[0])
         return replace(found, method=f"{found.method}, after cross entropy found {reason}")
     p, cov, thresholds = sampled.probability, sampled.cov, sampled.thresholds
@@ -110,8 +110,9 @@ def _cross_entropy(evaluator: Evaluator, seed: int, level_size: int) -> Estimate
               f"dimensional subspace, {level_size} episodes a level, {len(thresholds)} levels")
     if sampled.first_level:
         found = _wilson(evaluator.episodes, seen[0])
-        return replace(found, method=f"{method} (reached at the first level: plain Monte "
-                                     f"Carlo)", levels=thresholds)
+        return replace(found, method=f"plain Monte Carlo, {found.episodes} episodes (a tenth "
+                                     f"of cross entropy's first level already failed: not a "
+                                     f"rare event)", levels=thresholds)
     if not sampled.reached:
         high = p * _spread(cov) if cov is not None else 1.0
         return Estimate(probability=min(1.0, high), ci=(0.0, min(1.0, high)), cov=None,

@@ -40,7 +40,7 @@ RHO = 0.1  # the quantile of g that sets each adaptation's threshold
 GRADIENTS = 5  # gradients of g (at the lowest first-level points) that span the subspace
 # Of the budget at most spent on them: a subspace of d directions is told from none only by
 # more than d gradients, and a final state's margin moves along <= 4 (at 1 500 episodes and
-# 103 a gradient, this allows 4).
+# 102 a gradient, this allows 4).
 GRADIENT_SHARE = 0.3
 ENERGY = 0.999  # of the gradients' outer products the subspace holds
 DEFENSIVE = 0.1  # share of points drawn from the nominal law (bounds a weight by 1 / it)
@@ -130,9 +130,10 @@ def _subspace(evaluator: Evaluator, margins, Y: np.ndarray, G: np.ndarray) -> np
     in per-interval blocks), k the fewest eigenvectors holding ENERGY."""
     basis = search_basis(evaluator)
     m = basis.shape[1]
-    count = min(GRADIENTS, max(1, int(GRADIENT_SHARE * evaluator.budget) // (m + 1)))
-    if evaluator.left < count * (m + 1):
-        raise NoSubspace(f"the budget left ({evaluator.left}) holds no gradient of g ({m + 1} "
+    # A gradient costs m episodes: the point itself is a first-level episode already.
+    count = min(GRADIENTS, max(1, int(GRADIENT_SHARE * evaluator.budget) // m))
+    if evaluator.left < count * m:
+        raise NoSubspace(f"the budget left ({evaluator.left}) holds no gradient of g ({m} "
                          f"episodes)")
     directions = []
     steps = STEP * basis.T.toarray()  # (m, n_active): one step along each search direction

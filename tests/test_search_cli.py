@@ -194,3 +194,15 @@ def test_an_interrupted_estimate_says_which_rows_it_wrote(capsys, tmp_path, monk
                        "final_position_error > 30", "--out", "o", "--workers", "1")
     assert code == 130 and err.splitlines()[-1].endswith("interrupted; wrote o/results.parquet")
     assert len(list((tmp_path / "o" / "results.parquet").glob("part-*.parquet"))) == 1
+
+
+def test_openturns_refusing_its_levels_is_one_line_exit_1(capsys, tmp_path):
+    """`wall`'s margin is held at 1.0 (its minimum at t = 0) in most episodes: OpenTURNS'
+    subset levels then meet a negative variance estimate and raise. One line, exit 1 (the
+    estimator ran, it is not bad input), and the rows run so far are kept and named."""
+    code, _, err = run(capsys, "estimate", "mpc-wind", "--sim", "analytic", "--require",
+                       "wall", "--fails", "requirement:wall", "--budget", "1000", "--seed",
+                       "1", "--method", "subset", "--level-size", "119", "--out", "w",
+                       "--quiet")
+    assert code == 1 and err.count("\n") == 1, err
+    assert "estimate failed: subset sampling failed" in err and "wrote w/results.parquet" in err

@@ -215,27 +215,8 @@ def _subset(evaluator: Evaluator, seed: int, level_size: int, prior: int = 0) ->
     algorithm.setMaximumOuterSampling(level_size // block)
     algorithm.setMinimumProbability(p0 ** levels)
     method = (f"subset sampling (OpenTURNS), {level_size} episodes a level, p0 = {p0:g}")
-    try:
-        with _interrupt.deferred(inside):
-            algorithm.run()
-    except BudgetExhausted:
+    if not _completed(algorithm, inside, raised, evaluator):
         return _unreached(evaluator, seen[0], method, p0, levels)
-    except (RuntimeError, TypeError) as error:
-        if raised:  # ours (a metric an episode does not report, a controller's error): as is
-            if isinstance(raised[0], BudgetExhausted):
-                return _unreached(evaluator, seen[0], method, p0, levels)
-            raise raised[0] from None
-        # OpenTURNS stops below the minimum probability (all the levels the budget holds) by
-        # raising.
-        if "too small" in str(error):
-            return _unreached(evaluator, seen[0], method, p0, levels)
-        # Anything else is OpenTURNS refusing what the margins made of its levels (ties: a
-        # margin held at one value in most episodes leaves a level's variance negative): no
-        # estimate, said in one line; the rows run so far stay in the dataset.
-        raise EstimateError(f"subset sampling failed after {evaluator.episodes} episodes: "
-                            f"OpenTURNS: {_first_line(error)} (a margin with many equal "
-                            f"values, such as a requirement's minimum held at t = 0, defeats "
-                            f"its levels; try --method mc)") from None
     result = algorithm.getResult()
     thresholds = tuple(float(t) for t in algorithm.getThresholdPerStep())
     p = float(result.getProbabilityEstimate())
@@ -255,6 +236,37 @@ def _subset(evaluator: Evaluator, seed: int, level_size: int, prior: int = 0) ->
     return Estimate(probability=p, ci=(p / spread, p * spread), cov=cov,
                     episodes=evaluator.episodes, failures_seen=seen[0], method=method,
                     levels=thresholds)
+
+
+def _completed(algorithm, inside: list[bool], raised: list, evaluator: Evaluator) -> bool:
+    """Run OpenTURNS' algorithm: True when it finished, False when it stopped at the budget
+    or at the minimum probability (all the levels the budget holds).
+
+    Raises:
+      what our batches raised (a metric an episode does not report, a controller's error, an
+        interrupt), as is; EstimateError: OpenTURNS refused anything else.
+    """
+    try:
+        with _interrupt.deferred(inside):
+            algorithm.run()
+    except BudgetExhausted:
+        return False
+    except (RuntimeError, TypeError) as error:
+        if raised:
+            if isinstance(raised[0], BudgetExhausted):
+                return False
+            raise raised[0] from None
+        # OpenTURNS stops below the minimum probability by raising.
+        if "too small" in str(error):
+            return False
+        # Anything else is OpenTURNS refusing what the margins made of its levels (ties: a
+        # margin held at one value in most episodes leaves a level's variance negative): no
+        # estimate, said in one line; the rows run so far stay in the dataset.
+        raise EstimateError(f"subset sampling failed after {evaluator.episodes} episodes: "
+                            f"OpenTURNS: {_first_line(error)} (a margin with many equal "
+                            f"values, such as a requirement's minimum held at t = 0, defeats "
+                            f"its levels; try --method mc)") from None
+    return True
 
 
 class _Interrupt:

@@ -139,8 +139,12 @@ def test_workers_with_a_schedulers_address_are_refused(no_episode, capsys):
      "--no-record"],
     ["validate", "--quiet"],
     ["estimate", "lqr-wind", "--sim", "analytic", "--fails", "final_position_error > 30"]])
-def test_a_scheduler_without_workers_says_it_waits_then_gives_up(tmp_path, capsys, command):
+def test_a_scheduler_without_workers_says_it_waits_then_gives_up(tmp_path, capsys, command,
+                                                                  monkeypatch):
     distributed = pytest.importorskip("distributed")
+    # Looks at the workers every 0.2 s instead of 2 s: the same path, in a tenth of the time.
+    monkeypatch.setattr("harness.campaign.executors.WORKER_POLL", 0.2)
+    monkeypatch.setattr("harness.campaign.schedule.WORKER_POLL", 0.2)
     with distributed.LocalCluster(n_workers=0, dashboard_address=None, scheduler_port=0,
                                   processes=False) as cluster:
         started = time.monotonic()

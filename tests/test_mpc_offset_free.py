@@ -312,3 +312,13 @@ def test_measurement_std_takes_a_number_for_all_four():
     config = dataclasses.replace(MPCConfig(), measurement_std=0.02)
     assert config.measurement_std == (0.02,) * 4
 
+
+
+def test_an_explicit_off_with_the_offset_free_controller_is_refused():
+    """`--controller mpc-offset-free --set mpc.offset_free=false` ran offset-free, silently."""
+    with pytest.raises(ValueError, match="contradicts controller=mpc-offset-free"):
+        scenarios.with_overrides(scenarios.get("mpc-wind"),
+                                 ["mpc.offset_free=false", "controller=mpc-offset-free"])
+    on = scenarios.with_overrides(scenarios.get("mpc-wind"),
+                                  ["mpc.offset_free=true", "controller=mpc-offset-free"])
+    assert on.to_dict()["mpc"]["offset_free"] is True

@@ -58,6 +58,7 @@ def with_overrides(scenario: Scenario, assignments: list[str]) -> Scenario:
       ValueError: unknown key (the message lists the settable ones), unparsable or invalid
         value (the message names the key and what it accepts).
     """
+    switched_off = False  # mpc.offset_free=false given explicitly (the default is false too)
     for assignment in assignments:
         key, sep, text = assignment.partition("=")
         key = key.strip()
@@ -71,6 +72,8 @@ def with_overrides(scenario: Scenario, assignments: list[str]) -> Scenario:
             if head:
                 inner = getattr(scenario, head)
                 value = _parse(key, text, _field_type(inner, leaf))
+                if key == "mpc.offset_free":
+                    switched_off = value is False
                 scenario = dataclasses.replace(
                     scenario, **{head: dataclasses.replace(inner, **{leaf: value})})
             else:
@@ -80,6 +83,9 @@ def with_overrides(scenario: Scenario, assignments: list[str]) -> Scenario:
             message = str(error)
             raise ValueError(message if message.startswith(key) else f"{key}: {message}") \
                 from None
+    if switched_off and scenario.controller == "mpc-offset-free":
+        raise ValueError("mpc.offset_free=false contradicts controller=mpc-offset-free (the MPC "
+                         "with the estimator on); use controller=mpc for the plain one")
     return scenario.check()
 
 

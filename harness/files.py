@@ -37,35 +37,33 @@ def _describe(path: str | os.PathLike, label: str | None) -> str:
     return f"{label} {path}" if label else str(path)
 
 
+def _links(path: str | os.PathLike) -> Iterator[str]:
+    """`path` made absolute, then each name its symlink chain leads to."""
+    current = os.path.abspath(path)
+    for _ in range(40):  # the kernel's own limit on a symlink chain
+        yield current
+        if not os.path.islink(current):
+            return
+        current = os.path.normpath(os.path.join(os.path.dirname(current),
+                                                os.readlink(current)))
+
+
 def _through_process_fd(path: str | os.PathLike) -> bool:
     """True when `path` is, or links through, an open file of a process (/dev/stdout,
     /dev/fd/N, /proc/self/fd/N): it names a stream the caller holds, not a place in a
     directory, so it is written through even when that stream is a regular file."""
-    current = os.path.abspath(path)
-    for _ in range(40):  # the kernel's own limit on a symlink chain
-        if current.startswith(("/proc/", "/dev/fd/")):
-            return True
-        if not os.path.islink(current):
-            return False
-        current = os.path.join(os.path.dirname(current), os.readlink(current))
-        current = os.path.normpath(current)
-    return False
+    return any(name.startswith(("/proc/", "/dev/fd/")) for name in _links(path))
 
 
 def _own_descriptor(path: str | os.PathLike) -> int | None:
     """N when `path` names this process's descriptor N (/dev/stdout, /dev/fd/N,
     /proc/self/fd/N), else None. Written through N itself: a new descriptor opened on it would
     have its own offset, and over a shell's `> file` overwrite what was printed there."""
-    current = os.path.abspath(path)
     own = ("/proc/self/fd/", f"/proc/{os.getpid()}/fd/", "/dev/fd/")
-    for _ in range(40):
+    for name in _links(path):
         for prefix in own:
-            if current.startswith(prefix) and current[len(prefix):].isdigit():
-                return int(current[len(prefix):])
-        if not os.path.islink(current):
-            return None
-        current = os.path.normpath(os.path.join(os.path.dirname(current),
-                                                os.readlink(current)))
+            if name.startswith(prefix) and name[len(prefix):].isdigit():
+                return int(name[len(prefix):])
     return None
 
 

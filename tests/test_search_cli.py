@@ -8,21 +8,13 @@ import shlex
 
 import pytest
 
-from harness.cli import main
+# The CLI tests' own: each test in a scratch directory (autouse), and main() with its output.
+from test_cli import in_a_scratch_directory  # noqa: F401
+from test_cli import run_cli as run
+
 from harness.search import command as search_command
 
 SIGMA = math.sqrt(0.1 * 0.1**2 * sum(m * m for m in range(51)))  # see tests/test_search.py
-
-
-@pytest.fixture(autouse=True)
-def in_a_scratch_directory(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-
-
-def run(capsys, *argv):
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def test_falsify_reports_a_failure_that_replays(capsys, tmp_path):

@@ -1,8 +1,9 @@
 """python -m harness: parses the command line, dispatches, and maps errors to exit codes.
 
-Each command's work and printed text live with the command (harness.commands, and the
-campaign and validate packages). Errors in what the user typed are one line on stderr and exit
-code 2, never a traceback.
+Each command's work and printed text live with the command (harness.commands, the campaign
+and validate packages, harness.search.command for falsify and estimate, harness.view for
+view). Errors in what the user typed are one line on stderr and exit code 2, never a
+traceback.
 """
 
 from __future__ import annotations
@@ -142,6 +143,15 @@ def _add_worker_timeout(p) -> None:
                    f"seconds (default {WORKER_TIMEOUT:g}); it says it is waiting meanwhile")
 
 
+def _add_executor(p) -> None:
+    """--workers or --dask (not both: a scheduler's workers are its own), --worker-timeout."""
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="W",
+                       help="worker processes (default: the number of cores)")
+    where.add_argument("--dask", metavar="ADDRESS|local", help="run on Dask, as campaign does")
+    _add_worker_timeout(p)
+
+
 def _add_search(p, *, budget: int) -> None:
     _scenario_options(p)
     p.add_argument("--fails", required=True, metavar="EXPR",
@@ -151,11 +161,7 @@ def _add_search(p, *, budget: int) -> None:
                    help=f"episodes at most (default {budget})")
     p.add_argument("--seed", type=_seed, default=0, help="seed of the search's own random "
                    "choices (default 0): the same seed, the same result")
-    where = p.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, metavar="W",
-                       help="worker processes (default: the number of cores)")
-    where.add_argument("--dask", metavar="ADDRESS|local", help="run on Dask, as campaign does")
-    _add_worker_timeout(p)
+    _add_executor(p)
     p.add_argument("--out", metavar="DIR", help="where its files go (default "
                    "recordings/search/<command>-<scenario>)")
     p.add_argument("--json", metavar="PATH", help="also write the result as JSON")
@@ -231,11 +237,7 @@ def _add_validate(check_suite) -> None:
                              help="the controller under test (default mpc)")
     check_suite.add_argument("--seeds", type=int, metavar="N",
                              help="every check's seeds instead of the suite's")
-    where = check_suite.add_mutually_exclusive_group()
-    where.add_argument("--workers", type=int, metavar="W",
-                       help="worker processes (default: the number of cores)")
-    where.add_argument("--dask", metavar="ADDRESS|local", help="run on Dask, as campaign does")
-    _add_worker_timeout(check_suite)
+    _add_executor(check_suite)
     check_suite.add_argument("--junit", metavar="PATH", help="also write a JUnit XML report "
                              "(one testcase per check) for CI")
     check_suite.add_argument("--json", metavar="PATH", help="also write the verdicts as JSON")

@@ -40,11 +40,15 @@ import urllib.parse
 import warnings
 from pathlib import Path
 
+from harness.html_report.page import MARKER, OPEN, RECORDINGS
+
 HOST = "127.0.0.1"
 DEFAULT_PORT = 9090
 VIEWER_START_TIMEOUT = 20.0  # s: the CLI listens within ~0.1 s here; a stuck one is an error
-OPEN_PREFIX = "/open/"
-REPORT_MARKER = "report.json"  # harness.html_report writes it; a directory with it is a report
+# What harness.html_report writes: a directory with its marker is a report, its pages for the
+# recordings under open/, the recordings under recordings/.
+OPEN_PREFIX = f"/{OPEN}/"
+REPORT_MARKER = MARKER
 
 
 class ViewError(ValueError):
@@ -178,7 +182,7 @@ class Site:
                 return True
         elif parts.path.startswith(OPEN_PREFIX) and parts.path.endswith(".html"):
             name = urllib.parse.unquote(parts.path[len(OPEN_PREFIX):-len(".html")])
-            candidate = f"recordings/{name}.rrd"
+            candidate = f"{RECORDINGS}/{name}.rrd"
             if "/" not in name and (self.root / candidate).is_file():
                 target = candidate
         if target is None:

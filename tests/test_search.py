@@ -40,8 +40,10 @@ def evaluator(executor, fails, *, budget, sim="analytic", name="lqr-wind"):
 
 
 def test_falsify_finds_the_open_loop_design_point(executor):
-    """beta = R / sigma within 2 % in <= 300 episodes (the iteration is exact on a linear map:
-    the residual error is the boundary bisection's 1e-4)."""
+    """The issue's target: beta = R / sigma within 2 % in <= 300 episodes. The final position
+    is linear in z, so two iterations find the direction of a design point and the bisection
+    along its ray does the rest (measured: relative error 7.8e-5 in 217 episodes; the budget
+    ends the iteration before it can declare itself converged)."""
     found = falsify(evaluator(executor, "final_position_error > 30", budget=300))
     assert found.found and found.episodes <= 300
     assert found.beta == pytest.approx(30 / SIGMA_IDEAL, rel=0.02)
@@ -103,8 +105,11 @@ class Linear:
         if self.episodes + len(Y) > self.budget:
             raise BudgetExhausted
         self.episodes += len(Y)
-        error = np.hypot(Y[:, 0::2] @ self.levers, Y[:, 1::2] @ self.levers)
-        return np.array([self.failure.margin(e) for e in error])
+        return np.array([self.failure.margin(v) for v in self.metric(Y)])
+
+    def metric(self, Y):
+        """The failure's metric at each row of Y: here the final position error."""
+        return np.hypot(Y[:, 0::2] @ self.levers, Y[:, 1::2] @ self.levers)
 
 
 def test_the_subset_interval_covers_the_exact_probability():
@@ -182,12 +187,8 @@ class Sphere(Linear):
     """||z|| > r over all 102 normals: the failure needs every direction, so no gradient
     subspace holds it. P = chi2(102).sf(r^2)."""
 
-    def margins(self, Y):
-        Y = np.atleast_2d(Y)
-        if self.episodes + len(Y) > self.budget:
-            raise BudgetExhausted
-        self.episodes += len(Y)
-        return np.array([self.failure.margin(e) for e in np.linalg.norm(Y, axis=1)])
+    def metric(self, Y):
+        return np.linalg.norm(Y, axis=1)
 
 
 def test_without_a_failure_subspace_cross_entropy_falls_back_to_subset_sampling():
@@ -224,12 +225,8 @@ class Constant(Linear):
         super().__init__(fails, budget)
         self.value = value
 
-    def margins(self, Y):
-        Y = np.atleast_2d(Y)
-        if self.episodes + len(Y) > self.budget:
-            raise BudgetExhausted
-        self.episodes += len(Y)
-        return np.full(len(Y), self.failure.margin(self.value))
+    def metric(self, Y):
+        return np.full(len(Y), self.value)
 
 
 @pytest.mark.parametrize("text, words", [
@@ -277,13 +274,8 @@ def test_every_failure_metric_is_a_column_of_a_real_run():
 class HalfSpace(Linear):
     """a . z > beta for a unit a spread over every normal: P = Phi(-beta), one direction."""
 
-    def margins(self, Y):
-        Y = np.atleast_2d(Y)
-        if self.episodes + len(Y) > self.budget:
-            raise BudgetExhausted
-        self.episodes += len(Y)
-        a = np.ones(Y.shape[1]) / math.sqrt(Y.shape[1])
-        return np.array([self.failure.margin(v) for v in Y @ a])
+    def metric(self, Y):
+        return Y @ (np.ones(Y.shape[1]) / math.sqrt(Y.shape[1]))
 
 
 def test_cross_entropy_on_a_half_space():

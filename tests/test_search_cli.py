@@ -3,7 +3,6 @@ JSON keys, a reported failure that replays, and bad input refused in one line be
 episode."""
 
 import json
-import math
 import shlex
 
 import pytest
@@ -11,10 +10,9 @@ import pytest
 # The CLI tests' own: each test in a scratch directory (autouse), and main() with its output.
 from test_cli import in_a_scratch_directory  # noqa: F401
 from test_cli import run_cli as run
+from test_search import SIGMA_IDEAL as SIGMA
 
 from harness.search import command as search_command
-
-SIGMA = math.sqrt(0.1 * 0.1**2 * sum(m * m for m in range(51)))  # see tests/test_search.py
 
 
 def test_falsify_reports_a_failure_that_replays(capsys, tmp_path):

@@ -6,6 +6,7 @@
   summary      the text run prints and the table compare prints
   check_model  check-model: is an MJCF plant the planning model?
 
-campaign and validate keep their commands in their own packages (harness.campaign.command,
-harness.validate.command); harness.cli parses, dispatches and maps errors to exit codes.
+campaign, validate, falsify/estimate and view keep their commands with their own code
+(harness.campaign.command, harness.validate.command, harness.search.command, harness.view);
+harness.cli parses, dispatches and maps errors to exit codes.
 """

@@ -59,7 +59,7 @@ def _replay_words(name, overrides, sim, controller, requires) -> list[str]:
 FLAGS = {"workers": "--workers", "dask": "--dask", "worker_timeout": "--worker-timeout"}
 
 
-def _prepared(configuration, failure: Failure, budget: int, workers: int | None,
+def _prepared(configuration, budget: int, workers: int | None,
               seed: int = 0, worker_timeout: float = WORKER_TIMEOUT):
     from controllers.trajectory import TrajectoryError
     from harness.experiment import prepare
@@ -152,7 +152,7 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
     configuration = _configuration(name, overrides, sim, controller, requires)
     scenario = configuration.scenario
     failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
-    _prepared(configuration, failure, budget, workers, seed, worker_timeout)
+    _prepared(configuration, budget, workers, seed, worker_timeout)
     replay_words = _replay_words(name, overrides, sim, controller, requires)
     directory = _directory(out, "falsify", name, [*replay_words, fails, budget, seed])
     _outside(json_path, directory)
@@ -254,7 +254,7 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
     configuration = _configuration(name, overrides, sim, controller, requires)
     scenario = configuration.scenario
     failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
-    _prepared(configuration, failure, budget, workers, seed, worker_timeout)
+    _prepared(configuration, budget, workers, seed, worker_timeout)
     if method != "mc" and budget < 2 * MIN_LEVEL:
         raise ValueError(f"--budget {budget} is too small for --method {method}: two levels "
                          f"of {MIN_LEVEL} episodes at least (or --method mc)")

@@ -23,8 +23,8 @@ import threading
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.stats import binomtest
 
+from harness import stats
 from harness.errors import EstimateError
 from harness.search.importance import NoSubspace, subspace_estimate
 from harness.search.points import BudgetExhausted, Evaluator
@@ -54,7 +54,7 @@ class Estimate:
       episodes, failures_seen: episodes run and how many failed.
       method: what estimated it; reached: False when the budget ran out before the failure
         domain was reached (then probability is an upper bound, ci (0, it)).
-      levels: subset levels' thresholds of g (subset sampling), else ().
+      levels: each level's threshold of g (subset sampling, cross entropy), else ().
     """
 
     probability: float
@@ -90,7 +90,7 @@ def estimate(evaluator: Evaluator, *, method: str = "ce", seed: int = 0,
         default = max(MIN_LEVEL, min(300, evaluator.budget // 5),
                       evaluator.budget // CE_LEVELS)
         return _cross_entropy(evaluator, seed, level_size or default)
-    return _subset(evaluator, seed, level_size or max(100, evaluator.budget // LEVELS))
+    return _subset(evaluator, seed, level_size or max(MIN_LEVEL, evaluator.budget // LEVELS))
 
 
 def _cross_entropy(evaluator: Evaluator, seed: int, level_size: int) -> Estimate:
@@ -102,9 +102,9 @@ def _cross_entropy(evaluator: Evaluator, seed: int, level_size: int) -> Estimate
         if left < 20:  # two levels of OpenTURNS' least (10)
             raise ValueError(f"budget {evaluator.budget} is too small for cross-entropy "
                              f"sampling ({reason}); raise it or use --method subset") from None
-        found = _subset(evaluator, seed, max(min(MIN_LEVEL, left // 2), left // LEVELS),
-                        prior=seen[0])
-        return replace(found, method=f"{found.method}, after cross entropy found {reason}")
+        found = _subset(evaluator, seed, max(min(MIN_LEVEL, left // 2), left // LEVELS))
+        return replace(found, failures_seen=found.failures_seen + seen[0],
+                       method=f"{found.method}, after cross entropy found {reason}")
     p, cov, thresholds = sampled.probability, sampled.cov, sampled.thresholds
     method = (f"cross-entropy importance sampling in the failure's {sampled.dimension}-"
               f"dimensional subspace, {level_size} episodes a level, {len(thresholds)} levels")
@@ -131,8 +131,9 @@ def _spread(cov: float) -> float:
 
 
 def _wilson(n: int, k: int) -> Estimate:
-    interval = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-    return Estimate(probability=k / n, ci=(float(interval.low), float(interval.high)),
+    """k failures in n plain Monte Carlo episodes: k / n with Wilson's 95 % interval."""
+    found = stats.rate(k, n)
+    return Estimate(probability=found.value, ci=found.ci,
                     cov=math.sqrt((1 - k / n) / k) if k else None, episodes=n,
                     failures_seen=k, method="plain Monte Carlo")
 
@@ -156,23 +157,16 @@ def _monte_carlo(evaluator: Evaluator, seed: int) -> Estimate:
         batch = min(MC_BATCH, evaluator.left)
         margins(rng.standard_normal((batch, evaluator.space.size)))
         n += batch
-    k = seen[0]
-    interval = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
-    p = k / n
-    cov = math.sqrt((1 - p) / (n * p)) if k else None
-    return Estimate(probability=p, ci=(float(interval.low), float(interval.high)), cov=cov,
-                    episodes=evaluator.episodes, failures_seen=k,
-                    method=f"plain Monte Carlo, {n} episodes")
+    return replace(_wilson(n, seen[0]), episodes=evaluator.episodes,
+                   method=f"plain Monte Carlo, {n} episodes")
 
 
-def _subset(evaluator: Evaluator, seed: int, level_size: int, prior: int = 0) -> Estimate:
-    """Subset sampling on the budget left; `prior` failures were seen before it (a fallback
-    from cross entropy) and count in failures_seen."""
+def _subset(evaluator: Evaluator, seed: int, level_size: int) -> Estimate:
+    """Subset sampling on the budget left (failures_seen counts its own episodes' failures)."""
     import openturns as ot
 
-    margins, own = _counting(evaluator)
+    margins, seen = _counting(evaluator)
     start = evaluator.episodes
-    seen = _Offset(own, prior)
     dimension = evaluator.space.size
 
     raised: list[BaseException] = []
@@ -227,7 +221,7 @@ def _subset(evaluator: Evaluator, seed: int, level_size: int, prior: int = 0) ->
     if len(thresholds) == 1:
         # Reached at the first level: that level is plain Monte Carlo (OpenTURNS then reports
         # a coefficient of variation of -1 when every sample failed): Wilson's interval.
-        found = _wilson(evaluator.episodes - start, own[0])
+        found = _wilson(evaluator.episodes - start, seen[0])
         return replace(found, episodes=evaluator.episodes, failures_seen=seen[0],
                        method=f"{method} (reached at the first level: plain Monte Carlo)",
                        levels=thresholds)
@@ -316,16 +310,6 @@ _interrupt = _Interrupt()
 def _first_line(error: BaseException) -> str:
     text = str(error).strip().splitlines()
     return text[0] if text else type(error).__name__
-
-
-class _Offset:
-    """seen[0] of a counter plus failures seen before it."""
-
-    def __init__(self, counter: list, prior: int):
-        self.counter, self.prior = counter, prior
-
-    def __getitem__(self, index: int) -> int:
-        return self.counter[index] + self.prior
 
 
 def _unreached(evaluator, failures, method, p0, levels, thresholds=()) -> Estimate:

@@ -127,8 +127,8 @@ def falsify(evaluator: Evaluator, *, seed: int = 0) -> Falsification:
         g = float(evaluate(u)[0])
         while True:
             if evaluator.left < m + 2:
-                searched = (f"the budget ran out before the search converged (a gradient "
-                            f"costs {m + 1} episodes; {evaluator.left} were left)")
+                searched = (f"the budget ran out before the search converged (an iteration "
+                            f"needs {m + 2} episodes; {evaluator.left} were left)")
                 break
             gradient = (evaluate(u + STEP * np.eye(m)) - g) / STEP
             iterations += 1

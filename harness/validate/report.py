@@ -123,8 +123,9 @@ def junit_xml(report: Report) -> str:
         elif v.verdict == INCONCLUSIVE:
             ElementTree.SubElement(case, "skipped", {"message": v.reason})
         own = ElementTree.SubElement(case, "properties")
+        fields = v.to_dict()
         for key in ("episodes", "stopped", "decided_at", "max_seeds", "interval"):
-            value = v.to_dict()[key]
+            value = fields[key]
             ElementTree.SubElement(own, "property", {"name": key, "value": "" if value is None
                                                      else str(value)})
         if v.ci is not None:

@@ -87,7 +87,6 @@ def validate_sequential(suite: Suite, planned, *, controller: str, seeds: int | 
             for h in configs:
                 looks[h].append(done[h])
             table = pa.concat_tables(list(tables.values()), promote_options="permissive")
-            limits = _limits(checks, verdicts)
             for index, (check, own, other, ceiling) in enumerate(checks):
                 if index in verdicts:
                     continue

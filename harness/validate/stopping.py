@@ -64,14 +64,16 @@ def judge_sequential(check: Check, table: pa.Table, own: Configuration,
     span = range(first_seed, first_seed + n)
     if n == 0:
         return None
-    broken = stats.broken_seeds(_rows(table, own, span)) + (
-        stats.broken_seeds(_rows(table, other, span)) if other is not None else [])
+    own_rows = _rows(table, own, span)
+    other_rows = _rows(table, other, span) if other is not None else None
+    broken = stats.broken_seeds(own_rows) + (
+        stats.broken_seeds(other_rows) if other_rows is not None else [])
     if broken or check.is_hard:  # the fixed-n judge names them (no interval to compute)
         fixed = judge(check, table, own, span, other)
         if broken:
             return _as(fixed, "decided", n, ceiling)
         call = sequential.judge("max", check.comparator, check.threshold,
-                                _values(check, table, own, other, span),
+                                _values(check, own_rows, other_rows),
                                 max_seeds=check.seeds, seeds=check.seeds)
         if call.verdict is None and not final:
             return None
@@ -85,16 +87,16 @@ def judge_sequential(check: Check, table: pa.Table, own: Configuration,
                         other)
         return dataclasses.replace(verdict, reason=f"{verdict.reason}; fixed-n (no bounds: no "
                                    f"confidence sequence for a mean)", max_seeds=ceiling)
-    return _by_sequence(check, own, _rows(table, own, span).column("seed").to_pylist(),
-                        _values(check, table, own, other, span), ceiling=ceiling,
+    return _by_sequence(check, own, own_rows.column("seed").to_pylist(),
+                        _values(check, own_rows, other_rows), ceiling=ceiling,
                         looks=looks, final=final, paired=other is not None)
 
 
-def _values(check: Check, table: pa.Table, own: Configuration, other: Configuration | None,
-            span: range) -> np.ndarray:
-    values = metric_values(check, _rows(table, own, span))
-    if other is not None:
-        values = values - metric_values(check, _rows(table, other, span))
+def _values(check: Check, own_rows: pa.Table, other_rows: pa.Table | None) -> np.ndarray:
+    """The check's values on its rows (own minus the other configuration's, paired)."""
+    values = metric_values(check, own_rows)
+    if other_rows is not None:
+        values = values - metric_values(check, other_rows)
     return values
 
 

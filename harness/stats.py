@@ -348,25 +348,30 @@ def _requirement_lines(summary: dict) -> list[str]:
     return lines
 
 
-def summary_table(summary: dict) -> str:
-    """The summary as printed by `campaign`: one line per configuration, the paired
-    comparisons, the worst seeds with their replay commands, the throughput."""
-    radius = summary["radius"]
-    header = ["config", "n", "errors", "diverged", "median final error [m] (95% CI)",
-              "p90 [m] (95% CI)", f"within {radius:g} m (95% CI)", "median cost",
-              "max ||u||", "bound viol.", "solver fail.", "solve ms med/p99"]
-    table = [header]
-    for c in summary["configs"]:
-        error = c["final_position_error"]
-        solve = c["solve_ms"]
-        table.append([
-            c["config"], str(c["n"]), str(c["errors"]), str(c.get("diverged", 0)),
+def summary_header(radius: float) -> list[str]:
+    """The column names of the summary's table (printed by `campaign`, and on its page)."""
+    return ["config", "n", "errors", "diverged", "median final error [m] (95% CI)",
+            "p90 [m] (95% CI)", f"within {radius:g} m (95% CI)", "median cost",
+            "max ||u||", "bound viol.", "solver fail.", "solve ms med/p99"]
+
+
+def summary_cells(c: dict) -> list[str]:
+    """One configuration's row of the summary's table, as text."""
+    error, solve = c["final_position_error"], c["solve_ms"]
+    return [c["config"], str(c["n"]), str(c["errors"]), str(c.get("diverged", 0)),
             interval_text(error["median"], error["median_ci"]),
             interval_text(error["p90"], error["p90_ci"]),
             interval_text(c["success_rate"]["value"], c["success_rate"]["ci"], percent=True),
             number_text(c["realised_cost"]["median"], 5), _fixed(c["max_control_norm"]),
             str(c["bound_violation_episodes"]), str(c["solver_failures"]),
-            "-" if solve["median"] is None else f"{solve['median']:.2f}/{solve['p99']:.2f}"])
+            "-" if solve["median"] is None else f"{solve['median']:.2f}/{solve['p99']:.2f}"]
+
+
+def summary_table(summary: dict) -> str:
+    """The summary as printed by `campaign`: one line per configuration, the paired
+    comparisons, the worst seeds with their replay commands, the throughput."""
+    table = [summary_header(summary["radius"])]
+    table += [summary_cells(c) for c in summary["configs"]]
     lines = [text_table(table)]
     if summary["paired"]:
         lines += ["", "paired on the same seeds, final position error a - b:"]

@@ -7,6 +7,7 @@ import os
 import shutil
 from pathlib import Path
 
+from harness import stats
 from harness.html_report.page import (
     FIGURES,
     RECORDINGS,
@@ -46,26 +47,11 @@ def write_campaign_report(directory: str | os.PathLike, result, *, radius: float
         figures = [p.relative_to(root).as_posix()
                    for p in write_campaign_figures(root / FIGURES, result, radius=radius)]
         rows, classes = [], []
-        for c in summary["configs"]:
-            error, solve = c["final_position_error"], c["solve_ms"]
-            broken = c["errors"] + c.get("diverged", 0)
-            classes.append("fail" if broken else "pass")
-            rows.append([_e(c["config"]), str(c["n"]), str(c["errors"]),
-                         str(c.get("diverged", 0)),
-                         _e(_interval(error["median"], error["median_ci"])),
-                         _e(_interval(error["p90"], error["p90_ci"])),
-                         _e(_interval(c["success_rate"]["value"], c["success_rate"]["ci"],
-                                      percent=True)),
-                         _e(_number(c["realised_cost"]["median"], 5)),
-                         _e(_number(c["max_control_norm"], 5)),
-                         str(c["bound_violation_episodes"]), str(c["solver_failures"]),
-                         "-" if solve["median"] is None else
-                         f"{solve['median']:.2f}/{solve['p99']:.2f}"])
-        table = _table(["config", "n", "errors", "diverged", "median final error [m] (95 % CI)",
-                        "p90 [m] (95 % CI)", f"within {radius:g} m (95 % CI)", "median cost",
-                        "max ||u||", "bound viol.", "solver fail.", "solve ms med/p99"],
-                       rows, table_id="summary", classes=classes,
-                       numeric=set(range(1, 12)))
+        for c in summary["configs"]:  # the cells `campaign` prints, escaped
+            classes.append("fail" if c["errors"] + c.get("diverged", 0) else "pass")
+            rows.append([_e(cell) for cell in stats.summary_cells(c)])
+        table = _table([_e(name) for name in stats.summary_header(radius)], rows,
+                       table_id="summary", classes=classes, numeric=set(range(1, 12)))
         body = [f"<p>{summary['episodes']} episodes, seeds {summary['seeds'][0]}-"
                 f"{summary['seeds'][1]}, the same seeds for every configuration (paired); "
                 f"campaign directory <code>{_e(result.directory)}</code>.</p>", table]

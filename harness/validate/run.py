@@ -9,7 +9,6 @@ import time
 from pathlib import Path
 
 import pyarrow as pa
-import pyarrow.compute as pc
 
 from harness.campaign import (
     REPLAYED,
@@ -18,6 +17,7 @@ from harness.campaign import (
     open_executor,
     run_campaign,
 )
+from harness.campaign.schedule import reproducibility
 from harness.seeds import seed_range
 from harness.validate.report import Report
 from harness.validate.suite import (
@@ -123,13 +123,9 @@ def flag_unreproduced(report: Report) -> Report:
         return report
     flagged = []
     for verdict, (own, other, _) in zip(report.verdicts, report.judged, strict=True):
-        bad = []
-        for configuration in (own, other):
-            if configuration is None:
-                continue
-            mask = pc.and_(pc.equal(rows.column("config_hash"), configuration.config_hash),
-                           pc.equal(rows.column(REPLAYED), 0.0))
-            bad += rows.filter(mask).column("seed").to_pylist()
+        judged = [c for c in (own, other) if c is not None]
+        bad = [seed for found in reproducibility(rows, judged)["not_reproduced"]
+               for seed in found["seeds"]]
         if bad:
             verdict = dataclasses.replace(
                 verdict, reason=f"{verdict.reason}; WARNING: {len(bad)} re-run seed(s) did not "

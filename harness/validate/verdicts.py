@@ -20,9 +20,9 @@ import pyarrow.compute as pc
 from harness import stats
 from harness.campaign import Configuration
 from harness.requirements import column as requirement_column
+from harness.sequential import FAIL, INCONCLUSIVE, PASS, holds
 from harness.validate.suite import Check
 
-PASS, FAIL, INCONCLUSIVE = "PASS", "FAIL", "INCONCLUSIVE"
 WORST = 3
 
 
@@ -73,11 +73,6 @@ class Verdict:
                 "interval": self.interval}
 
 
-def _holds(value: float, comparator: str, threshold: float) -> bool:
-    return {"<": value < threshold, "<=": value <= threshold, ">": value > threshold,
-            ">=": value >= threshold}[comparator]
-
-
 def judge_interval(value: float | None, ci: tuple[float, float] | None, comparator: str,
                    threshold: float) -> str:
     """PASS when the whole interval satisfies `comparator threshold`, FAIL when none of it
@@ -85,9 +80,9 @@ def judge_interval(value: float | None, ci: tuple[float, float] | None, comparat
     if value is None or ci is None:
         return INCONCLUSIVE
     low, high = ci
-    if _holds(low, comparator, threshold) and _holds(high, comparator, threshold):
+    if holds(low, comparator, threshold) and holds(high, comparator, threshold):
         return PASS
-    if not _holds(low, comparator, threshold) and not _holds(high, comparator, threshold):
+    if not holds(low, comparator, threshold) and not holds(high, comparator, threshold):
         return FAIL
     return INCONCLUSIVE
 
@@ -139,7 +134,7 @@ def judge(check: Check, table: pa.Table, configuration: Configuration, seeds: ra
     bad_first = check.comparator in ("<", "<=")  # large values are the bad ones
     order = np.argsort(-values if bad_first else values, kind="stable")
     if check.is_hard:
-        beyond = [i for i in order if not _holds(values[i], check.comparator, check.threshold)]
+        beyond = [i for i in order if not holds(values[i], check.comparator, check.threshold)]
         worst_value = float(values[order[0]])
         if beyond:
             worst = tuple({"seed": seed_list[i], "value": float(values[i]),

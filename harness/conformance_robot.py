@@ -71,14 +71,30 @@ class RobotConformance:
         return not self.findings
 
 
+# Operating points as fractions: a state moving and turned (the free-flyer's heading 0.9 and
+# -2.5 rad, where a swapped sin/cos or a lost sign shows), and thrust on some actuators, not
+# all, at unequal levels (a column of B swapped with another shows). Cut or repeated to the
+# robot's sizes, so that every robot gets points away from rest.
+_MOVING = np.array([-1.0, 0.5, 0.9, 0.05, -0.02, 0.3])
+_TURNED = np.array([0.4, -0.3, -2.5, -0.1, 0.1, -0.8])
+_SOME = np.array([1.0, 0, 0.47, 0, 0, 0.8, 0, 0.2])
+
+
 def default_points(task, robot: robots.Robot) -> list[tuple[np.ndarray, np.ndarray]]:
-    """At rest with no thrust; moving and turned with some thrusters on; turned the other way
-    at half thrust on all (a sin/cos swapped or a sign lost shows at a heading away from 0)."""
-    high = robot.control_set.high(task)
-    return [(np.zeros(6), np.zeros(8)),
-            (np.array([-1.0, 0.5, 0.9, 0.05, -0.02, 0.3]),
-             high * np.array([1.0, 0, 0.47, 0, 0, 0.8, 0, 0.2])),
-            (np.array([0.4, -0.3, -2.5, -0.1, 0.1, -0.8]), np.full(8, high / 2))]
+    """At rest with no thrust; moving and turned with some actuators on; turned the other way
+    at half of every actuator's range (harness.robots control sets: a Box's range, a NormBall's
+    radius shared out)."""
+    n, m = robot.state_dim, robot.control_dim
+    limits = robot.control_set
+    if isinstance(limits, robots.Box):
+        low, high = limits.low, limits.high(task)
+        some, half = low + (high - low) * np.resize(_SOME, m), np.full(m, (low + high) / 2)
+    else:
+        radius = limits.radius(task)
+        some = radius * np.resize(_SOME, m) / max(1.0, np.linalg.norm(np.resize(_SOME, m)))
+        half = np.full(m, radius / 2 / np.sqrt(m))
+    return [(np.zeros(n), np.zeros(m)), (np.resize(_MOVING, n), some),
+            (np.resize(_TURNED, n), half)]
 
 
 def _mujoco_jacobians(plant: RobotPlant, model: mujoco.MjModel, x, u):

@@ -68,15 +68,17 @@ def _log_references(recording: rr.RecordingStream, run: Run, root: str) -> None:
     if run.plan is not None:
         recording.log(f"{root}/world/plan",
                       rr.LineStrips2D(run.plan.states[None, :, :2], colors=PLANNED,
-                                      radii=0.008, labels="SCvx plan"), static=True)
+                                      radii=0.008, labels="plan"), static=True)
+    turns = robots.get(run.scenario.robot).drawing.heading is not None
     for name, state, colour in (("start", task.x_start, [60, 60, 60]),
                                 ("goal", task.x_goal, [20, 150, 20])):
         rotation, position = _body(run, state[None, :])
         recording.log(f"{root}/world/{name}", rr.Points2D(position, radii=0.03, colors=colour,
                                                            labels=name), static=True)
-        recording.log(f"{root}/world/{name}_heading",
-                      rr.Arrows2D(origins=position, vectors=0.25 * rotation[:, :, 0],
-                                  colors=colour, radii=0.008), static=True)
+        if turns:  # a heading to reach: drawn as the body's x axis there
+            recording.log(f"{root}/world/{name}_heading",
+                          rr.Arrows2D(origins=position, vectors=0.25 * rotation[:, :, 0],
+                                      colors=colour, radii=0.008), static=True)
     recording.log(f"{root}/world/executed",
                   rr.LineStrips2D(run.episode.physics_states[None, :, :2],
                                   colors=EXECUTED + [90], radii=0.005), static=True)
@@ -96,11 +98,12 @@ def _log_body_and_thrusts(recording: rr.RecordingStream, run: Run, root: str,
                            columns=rr.LineStrips2D.columns(strips=strips))
     recording.log(f"{root}/world/body", rr.LineStrips2D.from_fields(colors=EXECUTED,
                                                                     radii=0.008), static=True)
-    recording.send_columns(f"{root}/world/heading", indexes=times.calls,
-                           columns=rr.Arrows2D.columns(origins=position,
-                                                       vectors=0.25 * rotation[:, :, 0]))
-    recording.log(f"{root}/world/heading", rr.Arrows2D.from_fields(colors=HEADING, radii=0.006),
-                  static=True)
+    if drawing.heading is not None:
+        recording.send_columns(f"{root}/world/heading", indexes=times.calls,
+                               columns=rr.Arrows2D.columns(origins=position,
+                                                           vectors=0.25 * rotation[:, :, 0]))
+        recording.log(f"{root}/world/heading", rr.Arrows2D.from_fields(colors=HEADING, radii=0.006),
+                      static=True)
     if drawing.thruster_positions is None:
         return
     where = np.array(drawing.thruster_positions)
@@ -164,7 +167,7 @@ def views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bool) -
     errors, fuel, wind, residual and solve times."""
     base = _root(prefix)
     title = f"{run.scenario.name} ({run.scenario.controller}, {run.scenario.robot})"
-    shown = "path, SCvx plan, body, thrusts" + (
+    shown = "path, " + ("" if run.plan is None else "plan, ") + "body, thrusts" + (
         "" if _horizons(run) is None else ", MPC horizon")
     world = world_view(f"{title}: {shown}", base, bounds)
     control = rrb.TimeSeriesView(name=f"{run.scenario.name}: thrusts [N] and f_max",

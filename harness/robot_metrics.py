@@ -57,10 +57,18 @@ def summary(episode: Episode, task, robot: robots.Robot, stats) -> dict:
 
 
 def plan_report(plan, error: str | None) -> dict:
-    """The nominal manoeuvre: SCvx's convergence, iterations, final defect and fuel."""
+    """The nominal plan: SCvx's convergence, iterations, final defect and fuel (what a robot's
+    planner reports of them); status "no planner" for a robot without one."""
     if plan is None:
+        if error is None:
+            return {"status": "no planner", "objective": None, "solve_ms": None}
         return {"status": "no feasible plan", "objective": None, "solve_ms": None,
                 "error": error}
-    return {"status": "converged" if plan.converged else "not converged",
-            "objective": plan.fuel, "iterations": plan.iterations, "defect": plan.defect,
-            "fuel": plan.fuel, "solve_ms": plan.solve_time * 1e3}
+    converged = getattr(plan, "converged", None)
+    solve_time = getattr(plan, "solve_time", None)
+    return {"status": "planned" if converged is None else
+            "converged" if converged else "not converged",
+            "objective": getattr(plan, "fuel", None),
+            "iterations": getattr(plan, "iterations", None),
+            "defect": getattr(plan, "defect", None), "fuel": getattr(plan, "fuel", None),
+            "solve_ms": None if solve_time is None else solve_time * 1e3}

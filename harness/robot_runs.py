@@ -1,6 +1,7 @@
 """What one episode of a robot other than the point mass builds (harness.experiment calls
 these where the point mass has its own): its plant from its definition, its plan, its
-controllers, and why its physics departs from its planning model."""
+controllers, and why its physics departs from its planning model, each from the robot's
+definition (harness.robots), so that a robot of another package runs as the free-flyer does."""
 
 from __future__ import annotations
 
@@ -21,54 +22,38 @@ def build_plant(scenario: Scenario):
 
 
 def plan(scenario: Scenario):
-    """The nominal manoeuvre (SCvx, controllers/freeflyer/scvx.py), ~1 s: what the MPC tracks
-    and open-loop flies, and every view's reference path. A pure function of the task, so it
-    is planned once per task in a process (a campaign's configurations and a compare's
-    scenarios share it); the plan is never changed by its users.
+    """The robot's nominal plan of the scenario's task (Robot.planner: the free-flyer's SCvx
+    manoeuvre, ~1 s), what its open loop flies and its MPC tracks and every view's reference;
+    None for a robot without a planner. A pure function of the task, so it is planned once per
+    task in a process (a campaign's configurations and a compare's scenarios share it); the
+    plan is never changed by its users.
 
     Raises:
-      TrajectoryError: a subproblem had no solution (the planner's message).
-      ValueError: the task's control intervals are not a whole number of the plan's.
+      TrajectoryError: the task has no plan (the planner's message).
+      ValueError: the task does not fit the planner (its message names the key).
     """
-    from controllers.freeflyer.scvx import PlanningError, plan_manoeuvre
-    from controllers.trajectory import TrajectoryError
-
-    key = json.dumps(scenario.task.to_dict(), sort_keys=True)  # the task's value, not identity
+    planner = robots.get(scenario.robot).planner
+    if planner is None:
+        return None
+    key = (scenario.robot, json.dumps(scenario.task.to_dict(), sort_keys=True))  # its value
     if key not in _PLANS:
-        try:
-            found = plan_manoeuvre(scenario.task)
-        except PlanningError as error:
-            raise TrajectoryError(error.status, f"SCvx: {error}") from None
-        except ValueError as error:  # the task's length does not fit the plan's intervals
-            raise ValueError(f"task.duration={scenario.task.duration:g} s with task.dt="
-                             f"{scenario.task.dt:g} s: the SCvx plan's {error}") from None
+        found = planner(scenario.task)
         if len(_PLANS) >= 8:  # a sweep over tasks keeps the latest few
             _PLANS.pop(next(iter(_PLANS)))
         _PLANS[key] = found
     return _PLANS[key]
 
 
-_PLANS: dict[str, object] = {}
+_PLANS: dict[tuple[str, str], object] = {}
 
 
 def controller_factory(scenario: Scenario, plan) -> Callable[[], object] | None:
-    """A fresh built-in controller of the robot per call, or None for a user's module:factory
-    (harness.experiment loads those the same way for every robot)."""
-    name = scenario.controller
-    if name == "open-loop":
-        from controllers.freeflyer.scvx import OpenLoopPlan
-
-        return lambda: OpenLoopPlan(plan)
-    if name == "mpc":
-        from controllers.freeflyer.mpc import FreeFlyerMPC
-
-        config = scenario.mpc
-        return lambda: FreeFlyerMPC(config, reference=plan)
-    if name == "pd":
-        from controllers.freeflyer.pd import PDController
-
-        return PDController
-    return None
+    """A fresh built-in controller of the robot per call (Robot.build_controller), or None for
+    a user's module:factory (harness.experiment loads those the same way for every robot)."""
+    robot = robots.get(scenario.robot)
+    if scenario.controller not in robot.controllers:
+        return None
+    return robot.build_controller(scenario.controller, scenario, plan)
 
 
 def departures(scenario: Scenario) -> tuple[str, ...]:

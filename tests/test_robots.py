@@ -140,3 +140,40 @@ def test_a_freeflyer_scenario_refuses_what_fits_only_the_point_mass():
             scenarios.with_overrides(ff, [assignment])
     with pytest.raises(ValueError, match="pd"):
         dataclasses.replace(scenarios.get("mpc-wind"), controller="pd")
+
+
+def test_continuous_model_integrates_and_differentiates_a_nonlinear_robot():
+    """harness.robots.continuous_model from the free-flyer's f, Jacobians and G alone: its RK4
+    step is the free-flyer's own (controllers/freeflyer/dynamics.step, written separately) to
+    rounding, and its step Jacobians are those of its step by central differences, at states
+    where the heading makes A depend on x (a stage's chain rule dropped would show)."""
+    import numpy as np
+
+    from controllers.freeflyer import dynamics
+    from controllers.freeflyer.task import FreeFlyerTask
+    from harness.robots import continuous_model
+
+    task = FreeFlyerTask()
+    model = continuous_model(lambda x, u, t: dynamics.f(x, u, t.robot),
+                             lambda x, u, t: dynamics.jacobians(x, u, t.robot),
+                             lambda t: dynamics.disturbance_matrix(t.robot))
+    rng = np.random.default_rng(1)
+    x = rng.normal(size=(4, 6)) * [1, 1, 2, 0.1, 0.1, 0.5]
+    u = rng.uniform(0, task.robot.f_max, size=(4, 8))
+    w = rng.normal(size=(4, 3)) * [0.5, 0.5, 0.02]
+    dt = 0.1
+    ours = model.step(x, u, dt, task, substeps=2, disturbance=w)
+    theirs = dynamics.step(x, u, dt, task.robot, substeps=2, disturbance=w)
+    np.testing.assert_allclose(ours, theirs, rtol=0, atol=1e-14)  # same sums, other order
+    eps = 1e-6  # central differences: truncation ~eps^2 |f'''| ~1e-12, rounding ~1e-16/eps
+    for xi, ui in zip(x, u, strict=True):
+        after, A, B = model.step_jacobians(xi, ui, dt, task)
+        np.testing.assert_allclose(after, model.step(xi, ui, dt, task), atol=1e-15)
+        A_fd = np.column_stack([(model.step(xi + eps * e, ui, dt, task)
+                                 - model.step(xi - eps * e, ui, dt, task)) / (2 * eps)
+                                for e in np.eye(6)])
+        B_fd = np.column_stack([(model.step(xi, ui + eps * e, dt, task)
+                                 - model.step(xi, ui - eps * e, dt, task)) / (2 * eps)
+                                for e in np.eye(8)])
+        np.testing.assert_allclose(A, A_fd, atol=1e-8)
+        np.testing.assert_allclose(B, B_fd, atol=1e-8)

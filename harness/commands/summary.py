@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from harness import robots
 from harness.experiment import Run
 from harness.tables import text_table
 
@@ -147,11 +148,22 @@ def _robustness(found: dict | None) -> str:
 
 
 
-def _plan_text(plan: dict) -> str:
-    if plan["objective"] is None:
+def _plan_text(plan: dict, robot) -> str:
+    if plan["status"] == "no planner":
+        return f"none: robot {robot.name} has no planner; the controller runs without a reference"
+    if plan["status"] == "no feasible plan":
         return f"none: {plan['error']}; the controller runs without a reference plan"
+    if plan["iterations"] is None:  # a planner that reports no convergence of its own
+        return "planned" + ("" if plan["solve_ms"] is None else f", {plan['solve_ms']:.0f} ms")
     return (f"SCvx {plan['status']} in {plan['iterations']} iterations, final defect "
             f"{plan['defect']:.2g}, fuel {plan['fuel']:.3f} N s, {plan['solve_ms']:.0f} ms")
+
+
+def _control_set(robot, task) -> str:
+    limits = robot.control_set
+    if isinstance(limits, robots.Box):
+        return f"box [{limits.low:g}, {limits.high(task):g}] {robot.controls[0].unit}"
+    return limits.describe(task)
 
 
 def robot_summary_text(result: Run, data: dict) -> str:
@@ -161,7 +173,8 @@ def robot_summary_text(result: Run, data: dict) -> str:
     scenario, episode = result.scenario, result.episode
     sim = scenario.sim
     act, solve = data["act_ms"], data["solve_ms"]
-    rows = [("plan", _plan_text(data["plan"]))]
+    robot = robots.get(scenario.robot)
+    rows = [("plan", _plan_text(data["plan"], robot))]
     if data["diverged"]:
         where = data["diverged"]
         rows.append(("DIVERGED", f"at t={where['time']:.3f} s (physics step "
@@ -174,12 +187,14 @@ def robot_summary_text(result: Run, data: dict) -> str:
         ]
         if data["final_heading_error"] is not None:
             rows.append(("final heading error", f"{data['final_heading_error']:.4g} deg"))
+    unit = robot.controls[0].unit
+    unit = robot.controls[0].unit
     violation = ("none" if data["bound_violation_steps"] == 0 else
                  f"{data['bound_violation_steps']} physics steps outside, by up to "
                  f"{data['control_bound_violation']:.3g}")
     rows += [
-        ("fuel", f"{data['fuel']:.4g} N s (sum |u| dt at physics rate)"),
-        ("max thrust", f"{data['max_control']:.4g} N (box [0, {scenario.task.robot.f_max:g}] N);"
+        ("fuel", f"{data['fuel']:.4g} {unit} s (sum |u| dt at physics rate)"),
+        ("max thrust", f"{data['max_control']:.4g} {unit} ({_control_set(robot, scenario.task)});"
                        f" box violations: {violation}"),
         ("controller time per call", f"median {_ms(act['median'])}, p95 {_ms(act['p95'])}, "
                                      f"max {_ms(act['max'])}"),

@@ -13,10 +13,10 @@ from harness.seeds import count_problem
 from harness.validate.report import json_report, junit_xml, table_text
 from harness.validate.run import validate
 from harness.validate.suite import (
-    DEFAULT_CONTROLLER,
     configuration_of,
     controllers_of,
     load_suite,
+    under_test_of,
 )
 
 # The library's parameters as this command's flags (harness.errors.ParameterError).
@@ -35,7 +35,7 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
     raises before any episode runs; the CLI makes it one line and exit code 2.
     """
     loaded = load_suite(suite)
-    under_test = controller or DEFAULT_CONTROLLER
+    under_test = controller or under_test_of(loaded)
     if seeds is not None and count_problem(seeds) is not None:
         raise ValueError(f"--seeds {count_problem(seeds)}")
     for flag, value in (("--max-seeds", max_seeds), ("--round", round_size)):

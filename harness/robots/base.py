@@ -3,8 +3,8 @@ of MuJoCo or Rerun (the plant and the recorders read the names and draw from the
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -33,20 +33,31 @@ class NormBall:
     def describe(self, task: Any) -> str:
         return f"||u||_2 <= task.{self.radius_field} = {self.radius(task):g}"
 
+    def excess(self, controls: np.ndarray, task: Any) -> np.ndarray:
+        """(p,) how far each control row's norm is outside the ball (0 inside)."""
+        controls = np.asarray(controls, dtype=float)
+        if controls.size == 0:
+            return np.zeros(len(controls))
+        return np.maximum(np.linalg.norm(controls, axis=1) - self.radius(task), 0.0)
+
 
 @dataclass(frozen=True)
 class Box:
-    """low <= u_i <= high for every actuator i, high a field of the task's robot (the
-    free-flyer: task.robot.f_max); low fixed (0: a thruster only pushes)."""
+    """low <= u_i <= high for every actuator i; low fixed (0: a thruster only pushes), high
+    a number, or the name of a field of the task's robot figures (the free-flyer's
+    "f_max": task.robot.f_max, which its task carries with the mass and lever arms)."""
 
     low: float
-    high_field: str
+    high_field: float | str
 
     def high(self, task: Any) -> float:
-        return float(getattr(task.robot, self.high_field))
+        if isinstance(self.high_field, str):
+            return float(getattr(task.robot, self.high_field))
+        return float(self.high_field)
 
     def describe(self, task: Any) -> str:
-        return f"{self.low:g} <= u_i <= task.robot.{self.high_field} = {self.high(task):g}"
+        where = f"task.robot.{self.high_field} = " if isinstance(self.high_field, str) else ""
+        return f"{self.low:g} <= u_i <= {where}{self.high(task):g}"
 
     def excess(self, controls: np.ndarray, task: Any) -> np.ndarray:
         """(p,) how far each control row is outside the box (0 inside), in control units."""
@@ -110,7 +121,8 @@ class Robot:
     Attributes:
       name: how scenarios name it (Scenario.robot) and `list` shows it.
       description: one line.
-      model: its MJCF file in models/ (the scenarios' default sim.model).
+      model: its MJCF file: a bare name in the project's models/, or a path (a robot of
+        another package ships its own; its scenarios name it in sim.model).
       states, controls: the state and control channels, in order, with units.
       joints: MuJoCo joints whose qpos then qvel are the state, in the state's order.
       actuators: MuJoCo actuators whose ctrl is the control, in the control's order.
@@ -120,6 +132,18 @@ class Robot:
         velocity kicks of the seed's eq. 10; the free-flyer: world force and torque).
       controllers: its built-in controller names (a scenario may name any of them, or a
         user's module:factory).
+      build_controller: build_controller(name, scenario, plan) -> a function returning a fresh
+        controller of that built-in name (one of `controllers`); None for the point mass, whose
+        controllers harness.experiment builds.
+      planner: planner(task) -> its nominal plan (an object whose `states` (K + 1, n) every
+        view draws as the reference; `converged`, `iterations`, `defect`, `fuel` and
+        `solve_time` [s] are reported where it has them), raising
+        controllers.trajectory.TrajectoryError where the task has none; None: the robot has
+        no planner, and its controllers run without a reference.
+      default_controller: what `validate` validates on it when no controller is named (the
+        MPC of the built-in robots).
+      scenarios: the named scenarios it brings, name -> a function returning the Scenario (a
+        robot of another package; the built-in robots' are in harness.scenarios.named).
       planning_model: LinearModel or NonlinearModel.
       goal_error: goal_error(x (..., n), goal (n,)) -> (..., n), angles wrapped.
       position: the state indices of the position in the plane.
@@ -146,6 +170,10 @@ class Robot:
     drawing: Drawing
     position: tuple[int, int] = (0, 1)
     wrench_columns: tuple[int, ...] | None = None
+    build_controller: Callable[[str, Any, Any], Callable[[], Any]] | None = None
+    planner: Callable[[Any], Any] | None = None
+    scenarios: Mapping[str, Callable[[], Any]] = field(default_factory=dict)
+    default_controller: str = "mpc"
 
     def __post_init__(self):
         if 2 * len(self.joints) != len(self.states):
@@ -155,6 +183,15 @@ class Robot:
         if len(self.actuators) != len(self.controls):
             raise ValueError(f"robot {self.name}: {len(self.controls)} controls need as many "
                              f"actuators, got {len(self.actuators)}")
+        columns = self.wrench_columns
+        if columns is not None and (len(columns) != len(self.disturbances)
+                                    or not set(columns) <= set(range(6))):
+            raise ValueError(f"robot {self.name}: wrench_columns must give one column of "
+                             f"xfrc_applied (0-5: F_x, F_y, F_z, T_x, T_y, T_z) per disturbance "
+                             f"channel ({len(self.disturbances)}), got {columns!r}")
+        if self.controllers and self.build_controller is None and self.name != "point-mass":
+            raise ValueError(f"robot {self.name}: built-in controllers "
+                             f"{', '.join(self.controllers)} need build_controller")
 
     @property
     def state_dim(self) -> int:

@@ -33,6 +33,41 @@ def _jacobians(x, u, task):
     return dynamics.jacobians(x, u, task.robot)
 
 
+def _plan(task):
+    """The nominal manoeuvre by SCvx (controllers/freeflyer/scvx.py), ~1 s.
+
+    Raises:
+      TrajectoryError: a subproblem had no solution (the planner's message).
+      ValueError: the task's control intervals are not a whole number of the plan's.
+    """
+    from controllers.freeflyer.scvx import PlanningError, plan_manoeuvre
+    from controllers.trajectory import TrajectoryError
+
+    try:
+        return plan_manoeuvre(task)
+    except PlanningError as error:
+        raise TrajectoryError(error.status, f"SCvx: {error}") from None
+    except ValueError as error:  # the task's length does not fit the plan's intervals
+        raise ValueError(f"task.duration={task.duration:g} s with task.dt={task.dt:g} s: the "
+                         f"SCvx plan's {error}") from None
+
+
+def _build_controller(name, scenario, plan):
+    """A function returning a fresh built-in controller `name` of the free-flyer."""
+    if name == "open-loop":
+        from controllers.freeflyer.scvx import OpenLoopPlan
+
+        return lambda: OpenLoopPlan(plan)
+    if name == "mpc":
+        from controllers.freeflyer.mpc import FreeFlyerMPC
+
+        config = scenario.mpc
+        return lambda: FreeFlyerMPC(config, reference=plan)
+    from controllers.freeflyer.pd import PDController
+
+    return PDController
+
+
 _ROBOT = FreeFlyer()
 _HALF = 0.15  # m: half the hull's side in models/freeflyer.xml (geom "hull")
 
@@ -49,6 +84,8 @@ FREEFLYER = Robot(
     disturbances=tuple(Channel(n, u) for n, u in zip(DISTURBANCE_NAMES, DISTURBANCE_UNITS,
                                                       strict=True)),
     controllers=("open-loop", "mpc", "pd"),
+    build_controller=_build_controller,
+    planner=_plan,
     planning_model=NonlinearModel(step=_step, step_jacobians=_step_jacobians,
                                   jacobians=_jacobians),
     goal_error=dynamics.goal_error,

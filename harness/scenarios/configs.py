@@ -243,9 +243,10 @@ class Scenario:
     robot: str = "point-mass"
 
     def __post_init__(self):
-        from harness.scenarios.robot_checks import check_controller
+        from harness.scenarios.robot_checks import check_controller, on_robot_channels
 
         check_controller(self)
+        object.__setattr__(self, "task", on_robot_channels(self))
         for name in ("steps", "replan_every"):
             value = getattr(self, name)
             if value is not None and (isinstance(value, bool) or not isinstance(value, int)

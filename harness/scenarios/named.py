@@ -191,13 +191,38 @@ _REGISTRY = {
 }
 
 
+def _all() -> dict:
+    """The built-in scenarios, then those the installed robots bring (harness.robots)."""
+    from harness import robots
+
+    found = dict(_REGISTRY)
+    for name, (robot, make) in robots.plugin_scenarios().items():
+        if name in found:
+            raise robots.PluginError(f"robot {robot.name}: its scenario {name!r} is taken by "
+                                     f"another; give it another name")
+        found[name] = make
+    return found
+
+
 def names() -> list[str]:
-    return list(_REGISTRY)
+    return list(_all())
 
 
 def get(name: str) -> Scenario:
-    """A fresh default config of the named scenario."""
-    try:
+    """A fresh default config of the named scenario.
+
+    Raises:
+      ValueError: no scenario of that name, or an installed robot's scenario is no Scenario
+        of that robot.
+    """
+    if name in _REGISTRY:  # the common case imports no robot of another package
         return _REGISTRY[name]()
-    except KeyError:
-        raise ValueError(f"unknown scenario {name!r}; known: {', '.join(_REGISTRY)}") from None
+    known = _all()
+    if name not in known:
+        raise ValueError(f"unknown scenario {name!r}; known: {', '.join(known)}")
+    scenario = known[name]()
+    if not isinstance(scenario, Scenario) or scenario.name != name:
+        raise ValueError(f"scenario {name!r} of an installed robot made "
+                         f"{type(scenario).__name__} {getattr(scenario, 'name', '')!r}: it "
+                         f"must return a harness.scenarios.Scenario named {name!r}")
+    return scenario

@@ -9,6 +9,7 @@ import json
 import typing
 from typing import Any
 
+from controllers.mpc import MPCConfig
 from harness.scenarios.configs import Scenario
 
 
@@ -44,6 +45,8 @@ def settable_keys(scenario: Scenario) -> list[str]:
         # controllers are its own), so it is not a key.
         if f.name in ("name", "description", "requirements", "robot"):
             continue
+        if f.name == "mpc" and scenario.robot != "point-mass" and type(value) is MPCConfig:
+            continue  # the point mass's MPC options, which another robot's controllers ignore
         if dataclasses.is_dataclass(value):
             # A nested value (the free-flyer task's robot figures) is not one key's text.
             keys += [f"{f.name}.{g.name}" for g in dataclasses.fields(value)

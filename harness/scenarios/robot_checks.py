@@ -4,6 +4,8 @@ never ignored)."""
 
 from __future__ import annotations
 
+import numpy as np
+
 from harness import robots
 
 # The point mass's sections' defaults that another robot's plant reads as they are: any other
@@ -28,6 +30,33 @@ def check_controller(scenario) -> None:
                      f"controllers are {', '.join(robot.controllers)} (or module:factory)")
 
 
+def on_robot_channels(scenario):
+    """The scenario's task, with a wind covariance given as one number spread over its robot's
+    disturbance channels where the task cannot know how many there are (a RobotTask)."""
+    task = scenario.task
+    if isinstance(task, robots.RobotTask):
+        return task.on_channels(len(robots.get(scenario.robot).disturbances))
+    return task
+
+
+def _check_sizes(scenario, robot: robots.Robot) -> None:
+    """A task of a robot of another package has the robot's sizes (the built-in robots' tasks
+    check their own)."""
+    task, n, k = scenario.task, robot.state_dim, len(robot.disturbances)
+    for name in ("x_start", "x_goal"):
+        if np.shape(getattr(task, name, None)) != (n,):
+            raise ValueError(f"task.{name} has {np.size(getattr(task, name, None))} numbers; "
+                             f"robot {robot.name} has {n} states "
+                             f"({', '.join(c.name for c in robot.states)})")
+    if np.shape(getattr(task, "wind_covariance", None)) != (k, k):
+        raise ValueError(f"task.wind_covariance must be one number, {k} numbers or a {k} x {k} "
+                         f"matrix: robot {robot.name}'s wind drives "
+                         f"{', '.join(c.name for c in robot.disturbances)}")
+    if not hasattr(task, "steps"):
+        raise ValueError(f"robot {robot.name}'s task is a {type(task).__name__}, which has no "
+                         f"`steps`: give its scenarios a harness.robots.RobotTask")
+
+
 def check_robot(scenario) -> None:
     """Another robot than the point mass: the keys it has no physics for refused.
 
@@ -35,6 +64,12 @@ def check_robot(scenario) -> None:
       ValueError: the key, its value and why.
     """
     robot, sim = scenario.robot, scenario.sim
+    _check_sizes(scenario, robots.get(robot))
+    from harness.scenarios.configs import MPCConfig
+
+    if type(scenario.mpc) is MPCConfig and scenario.mpc != MPCConfig():
+        raise ValueError(f"mpc.* are the point mass's MPC options; robot {robot}'s controllers "
+                         f"do not read them")
     if sim.plant != "mujoco":
         raise ValueError(f"sim.plant={sim.plant}: robot {robot} runs on MuJoCo only (its "
                          f"ideal model is checked against it by check-model instead)")

@@ -26,7 +26,7 @@ from harness.parallel import CampaignExecutor
 from harness.tune.objective import BROKEN_VIOLATION
 from harness.tune.rounds import CandidateRefused
 from harness.tune.space import Param, check_space
-from harness.validate import DEFAULT_CONTROLLER, FAIL, Report, Suite, validate
+from harness.validate import FAIL, Report, Suite, under_test_of, validate
 
 
 @dataclass(frozen=True)
@@ -86,7 +86,7 @@ class SuiteProblem:
         """
         suite = dataclasses.replace(self.suite, first_seed=seeds.start)
         try:
-            return validate(suite, controller=self.controller or DEFAULT_CONTROLLER,
+            return validate(suite, controller=self.controller or under_test_of(self.suite),
                             overrides=(*self.overrides, *assignments), executor=executor,
                             seeds=len(seeds), fixed=True)
         except CandidateRefused:
@@ -106,7 +106,7 @@ class SuiteProblem:
         """Where the tuned values go: validate() from Python (the CLI's validate takes no
         --set), said as the call."""
         return (f"harness.validate.validate(load_suite({str(self.suite.path)!r}), controller="
-                f"{(self.controller or DEFAULT_CONTROLLER)!r}, overrides="
+                f"{(self.controller or under_test_of(self.suite))!r}, overrides="
                 f"{[*self.overrides, *assignments]!r})")
 
 

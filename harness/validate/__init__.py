@@ -38,6 +38,7 @@ from harness.validate.suite import (
     configuration_of,
     controllers_of,
     load_suite,
+    under_test_of,
 )
 from harness.validate.verdicts import (
     FAIL,
@@ -56,5 +57,6 @@ __all__ = [
     "PASS", "STATISTICS", "SUITES_DIR", "UNDER_TEST", "WORST", "Check", "Report", "Status",
     "Suite", "SuiteError", "Verdict", "configuration_of", "controller_spec", "controllers_of",
     "judge", "judge_interval",
-    "json_report", "junit_xml", "load_suite", "seeds_to_decide", "table_text", "validate",
+    "json_report", "junit_xml", "load_suite", "seeds_to_decide", "table_text", "under_test_of",
+    "validate",
 ]

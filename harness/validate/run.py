@@ -26,12 +26,12 @@ from harness.seeds import seed_range
 from harness.sequential import INCONCLUSIVE, PASS
 from harness.validate.report import Report
 from harness.validate.suite import (
-    DEFAULT_CONTROLLER,
     UNDER_TEST,
     Check,
     Suite,
     configuration_of,
     controllers_of,
+    under_test_of,
 )
 from harness.validate.verdicts import judge, nonconforming_seeds
 
@@ -109,7 +109,7 @@ def controller_spec(controller) -> str:
 
 
 def validate(suite: Suite, *,
-             controller: str | Callable[[], object] | object = DEFAULT_CONTROLLER,
+             controller: str | Callable[[], object] | object | None = None,
              overrides: Sequence[str] = (), executor: CampaignExecutor | None = None,
              seeds: int | None = None,
              workers: int | None = None, dask: str | None = None,
@@ -120,7 +120,8 @@ def validate(suite: Suite, *,
 
     Args:
       controller: the controller under test: a built-in name or MODULE:FACTORY, a factory, or
-        a controller object (controller_spec says how each runs).
+        a controller object (controller_spec says how each runs); None: the default of the
+        suite's robot (under_test_of: the MPC for the built-in robots).
       overrides: `KEY=VALUE` assignments (as `--set` takes them) applied to every
         configuration of the controller under test, after the check's own: e.g. candidate
         weights `("task.Q=10", "mpc.horizon=15")`.
@@ -138,7 +139,7 @@ def validate(suite: Suite, *,
     """
     from harness.experiment import is_local
 
-    spec = controller_spec(controller)
+    spec = controller_spec(under_test_of(suite) if controller is None else controller)
     planned = plan(suite, spec, tuple(overrides))
     with contextlib.ExitStack() as stack:
         if executor is None:

@@ -257,7 +257,7 @@ def _check(label: str, entry: dict[str, Any], requirements: dict[str, Requiremen
                   against=entry.get("against"), hard=bool(entry.get("hard", False)), sim=sim,
                   formula=formula, **_sequential_fields(label, entry))
     try:  # the overrides and controllers must resolve now, before any episode runs
-        for controller in controllers_of(check, DEFAULT_CONTROLLER):
+        for controller in controllers_of(check, _robot_of(check).default_controller):
             check_budgets([configuration_of(check, controller)])  # fits, as run requires
             if controller not in robots.builtin_controllers():
                 from harness.experiment import load_factory
@@ -303,6 +303,25 @@ def _short(value) -> str:
     """A value as a message shows it: repr, at most 40 characters (a 400-digit number)."""
     text = repr(value)
     return text if len(text) <= 40 else f"{text[:20]}...({len(text)} characters)"
+
+
+def _robot_of(check: Check) -> robots.Robot:
+    return robots.get(scenarios.get(check.scenario).robot)
+
+
+def under_test_of(suite: Suite) -> str:
+    """The controller a suite validates when none is named: the default of the robot its
+    checks' scenarios fly (Robot.default_controller: DEFAULT_CONTROLLER, the MPC, for the
+    built-in robots; a robot of another package names its own).
+
+    Raises:
+      SuiteError: the checks fly robots with different defaults (name the controller then).
+    """
+    found = {_robot_of(check).default_controller for check in suite.checks}
+    if len(found) > 1:
+        raise SuiteError(f"suite {suite.path}: its checks fly robots whose default controllers "
+                         f"differ ({', '.join(sorted(found))}); name the one under test")
+    return found.pop()
 
 
 def controllers_of(check: Check, under_test: str) -> list[str]:

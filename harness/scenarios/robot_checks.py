@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from controllers.mpc import MPCConfig
 from harness import robots
 
 # The point mass's sections' defaults that another robot's plant reads as they are: any other
@@ -65,8 +66,6 @@ def check_robot(scenario) -> None:
     """
     robot, sim = scenario.robot, scenario.sim
     _check_sizes(scenario, robots.get(robot))
-    from harness.scenarios.configs import MPCConfig
-
     if type(scenario.mpc) is MPCConfig and scenario.mpc != MPCConfig():
         raise ValueError(f"mpc.* are the point mass's MPC options; robot {robot}'s controllers "
                          f"do not read them")

@@ -41,6 +41,14 @@ def _tolerance(text: str) -> float:
     return value
 
 
+def _parquet(text: str) -> str:
+    """--trajectory: a Parquet file's name (the directory is checked before the run)."""
+    if not text.lower().endswith(".parquet") or text.endswith("/"):
+        raise argparse.ArgumentTypeError(f"expected a file name ending in .parquet, got "
+                                         f"{text!r}")
+    return text
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # argparse prints usage plus a line; we want one line
         raise UsageError(f"{message} (see {self.prog} --help)")
@@ -60,6 +68,10 @@ def parser() -> argparse.ArgumentParser:
     _scenario_options(run)
     run.add_argument("--seed", type=_seed, help="wind seed (default 0)")
     run.add_argument("--json", metavar="PATH", help="write the result as JSON")
+    run.add_argument("--trajectory", metavar="FILE.parquet", type=_parquet,
+                     help="write the executed states, controls and wind at the control rate "
+                     "and at the physics rate as Parquet (columns named by the robot's "
+                     "channels; docs/reference/outputs.md)")
     _recording_options(run)
     run.add_argument("--png", metavar="DIR", help="also write the trajectory and control panels "
                      "as a PNG in DIR (needs matplotlib: pip install -e '.[plot]')")

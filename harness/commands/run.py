@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import shlex
 import sys
 from pathlib import Path
 
@@ -25,7 +26,7 @@ from harness.files import check_writable, json_text, make_directory, write_text
 from harness.metrics import report
 from harness.plot import require_matplotlib, write_figure
 from harness.record import show_live, write_recording
-from harness.scenarios import resolve
+from harness.scenarios import replay_words, resolve
 
 RECORDINGS_DIR = "recordings"
 
@@ -89,6 +90,9 @@ def command_run(args) -> int:
     if args.json is not None:
         check_writable(args.json, label="--json")
         args.outputs.plan(args.json)
+    if args.trajectory is not None:
+        check_writable(args.trajectory, label="--trajectory")
+        args.outputs.plan(args.trajectory)
     record_path = _recording_target(args, f"{name}.rrd")
     figure = None
     if args.png is not None and scenario.robot != "point-mass":
@@ -99,7 +103,8 @@ def command_run(args) -> int:
         figure = check_writable(directory / f"{name}.png", label="--png")
         require_matplotlib()  # a missing matplotlib is reported now, not after the run
         args.outputs.plan(figure)
-    distinct({"--json": args.json, "--record": record_path, "--png": figure})
+    distinct({"--json": args.json, "--trajectory": args.trajectory, "--record": record_path,
+              "--png": figure})
     result = _run(scenario, seed, found, twin=args.twin, normals=normals)
     data = report(result)
     if normals is not None:
@@ -109,6 +114,8 @@ def command_run(args) -> int:
         write_text(args.json, json_text(data, indent=2, number_rows=True), label="--json")
         args.outputs.wrote(args.json)
         print(f"wrote {args.json}")
+    if args.trajectory is not None:
+        _write_trajectory(args, result, seed)
     _write_recording(record_path, [result], args)
     if figure is not None:
         print(f"wrote {write_figure(result, figure)}")
@@ -127,6 +134,19 @@ def command_run(args) -> int:
               file=sys.stderr)
         return 1
     return 0
+
+
+def _write_trajectory(args, result: Run, seed: int | None) -> None:
+    from harness import trajectory_file  # local: pyarrow only when the file is asked for
+
+    words = replay_words(args.scenario, args.overrides, sim=args.sim, controller=args.controller,
+                         requires=args.requires, seed=seed)
+    if args.weather is not None:
+        words += ["--weather", str(args.weather)]
+    trajectory_file.write(args.trajectory, result, replay=shlex.join(words),
+                          weather=args.weather)
+    args.outputs.wrote(args.trajectory)
+    print(f"wrote {args.trajectory}")
 
 
 def _run(scenario: scenarios.Scenario, seed: int | None, found: budget.Cost, *,

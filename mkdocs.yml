@@ -70,7 +70,7 @@ nav:
       - Commands: reference/cli.md
       - Suite file format: reference/suite-format.md
       - The JSON of a run: reference/run-json.md
-      - Campaign outputs (Parquet): reference/outputs.md
+      - Parquet outputs: reference/outputs.md
       - Recordings and result files: reference/recordings.md
       - Python API: reference/api.md
       - Source layout: reference/layout.md

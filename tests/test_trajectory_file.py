@@ -2,7 +2,8 @@
 have done: the ideal point mass's control-rate states to the exact ZOH double integrator of
 the file's own controls (and wind), the physics-rate rows to the timestep and the held control,
 the free-flyer's columns to its channels and its last state to the run JSON's, and bad paths to
-one line, exit 2 and no file. Episodes are cut short (steps=...)."""
+one line, exit 2 and no file; a diverged run to its last valid state. Episodes are cut short
+(steps=...)."""
 
 import errno
 import json
@@ -190,3 +191,33 @@ def test_a_full_disk_leaves_the_old_file_and_no_partial_one(capsys, tmp_path, mo
                    "left on device (not written: run.parquet)\n")
     assert Path("run.parquet").read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["run.parquet"]
+
+
+def test_a_diverged_run_is_written_to_its_last_valid_state(capsys, tmp_path):
+    # k = 1e7 N/m under semi-implicit Euler at 1 kHz (tests/test_failures.py): it blows up
+    # within the first interval.
+    stiff = (Path(__file__).resolve().parent.parent / "models" / "point_mass.xml").read_text()
+    (tmp_path / "stiff.xml").write_text(stiff.replace('stiffness="0"', 'stiffness="1e7"'))
+    code, _, err = cli(capsys, "run", "lqr-wind", "--no-record", "--json", "run.json",
+                       "--trajectory", "run.parquet", "--set",
+                       f"sim.model={tmp_path / 'stiff.xml'}", "--set", "sim.integrator=euler")
+    assert code == 1, err
+    data = json.loads(Path("run.json").read_text())
+    table = pq.read_table("run.parquet")
+    metadata = pq.read_schema("run.parquet").metadata
+    diverged = json.loads(metadata[b"diverged"])
+    p = data["physics_steps"]
+    assert diverged["physics_step"] == data["diverged"]["physics_step"] == p
+    names = ["physics_step", *POINT_MASS["states"]]
+    control, physics = rows(table, "control", names), rows(table, "physics", names)
+    assert len(physics) == p + 1 and len(control) == data["steps"] + 1
+    assert control[-1, 0] == p and np.array_equal(control[-1], physics[-1])
+    assert np.isfinite(physics).all()
+
+
+def test_the_trajectory_and_the_json_may_not_name_one_file(capsys):
+    code, _, err = cli(capsys, "run", "lqr-nominal", "--sim", "analytic", "--no-record",
+                       "--json", "run.parquet", "--trajectory", "run.parquet")
+    assert code == 2 and err.count("\n") == 1
+    assert "--json and --trajectory name the same file run.parquet" in err
+    assert not Path("run.parquet").exists()

@@ -25,7 +25,6 @@ from harness.files import json_ready, write_bytes
 from harness.scenarios import config_hash
 
 FORMAT = "1"  # schema metadata `harness_trajectory`: bumped when a column changes meaning
-RATES = ("control", "physics")
 WIND_PREFIX = "w_"  # the kick columns: the point mass's wind channels share its state names
 LABEL = "--trajectory"
 

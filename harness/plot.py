@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from harness import robots
 from harness.experiment import Run
 from harness.files import atomic_path
 
@@ -26,10 +27,16 @@ def require_matplotlib():
 
 
 def write_figure(run: Run, path: str | os.PathLike) -> Path:
-    """Trajectory and control panels of one run, as in the seed's Figs. 1-3."""
+    """Trajectory and control panels of one run, as in the seed's Figs. 1-3 (another robot's:
+    its path in the plane and every actuator's control against its limit)."""
     plt = require_matplotlib()
     episode, task = run.episode, run.scenario.task
     fig, (world, control) = plt.subplots(1, 2, figsize=(12, 4.8), constrained_layout=True)
+    if run.scenario.robot != robots.DEFAULT:
+        _robot_panels(run, world, control)
+        path = _save(fig, Path(path))
+    plt.close(fig)
+    return path
     if run.plan is not None:
         world.plot(*run.plan.states[:, :2].T, color="0.6", lw=2, label="trajectory plan")
     world.plot(*episode.physics_states[:, :2].T, color="tab:blue", lw=1.5,
@@ -50,11 +57,43 @@ def write_figure(run: Run, path: str | os.PathLike) -> Path:
                 title=f"{run.scenario.name}: control sequence ({run.scenario.controller})")
     control.grid(alpha=0.3)
     control.legend(loc="lower right", fontsize=8)
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+    path = _save(fig, Path(path))
     plt.close(fig)
     return path
+
+
+def _robot_panels(run: Run, world, control) -> None:
+    """A robot defined as data (harness.robots): the path of its position states, its plan
+    when it has one, start and goal; each control channel over time against its set's limit."""
+    episode, task = run.episode, run.scenario.task
+    robot = robots.get(run.scenario.robot)
+    position = list(robot.position)
+    if run.plan is not None:
+        world.plot(*run.plan.states[:, position].T, color="0.6", lw=2, label="plan")
+    world.plot(*episode.physics_states[:, position].T, color="tab:blue", lw=1.5,
+               label=f"executed ({run.scenario.sim.plant})")
+    world.plot(*task.x_start[position], "ko", label="start")
+    world.plot(*task.x_goal[position], "g*", ms=14, label="goal")
+    x, y = (robot.states[i] for i in position)
+    world.set(xlabel=str(x), ylabel=str(y), aspect="equal",
+              title=f"{run.scenario.name}: path (seed {run.seed})")
+    world.grid(alpha=0.3)
+    world.legend(loc="best", fontsize=8)
+    t = episode.physics_times[:-1]
+    for j, channel in enumerate(robot.controls):
+        control.plot(t, episode.physics_controls[:, j], lw=1.0, label=channel.name)
+    limits = robot.control_set
+    if isinstance(limits, robots.Box):
+        control.axhline(limits.high(task), color="k", ls="--", lw=1, label="box top")
+    else:
+        control.plot(t, np.linalg.norm(episode.physics_controls, axis=1), color="k", lw=1.8,
+                     label="||u||")
+        control.axhline(limits.radius(task), color="k", ls="--", lw=1, label="radius")
+    units = sorted({c.unit for c in robot.controls})
+    control.set(xlabel="time [s]", ylabel=f"control [{', '.join(units)}]",
+                title=f"{run.scenario.name}: controls ({run.scenario.controller})")
+    control.grid(alpha=0.3)
+    control.legend(loc="upper right", fontsize=7, ncol=2)
 
 
 def write_campaign_figures(directory: str | os.PathLike, result, *, radius: float) -> list[Path]:

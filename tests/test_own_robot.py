@@ -183,3 +183,29 @@ def test_campaign_and_validate_from_the_command_line(tmp_path):
                             "--fixed", "--quiet")
     assert validated.returncode == 0, validated.stderr
     assert "pd: 3 passed, 0 failed" in validated.stdout
+
+
+def test_png_draws_its_path_and_every_thruster(installed, tmp_path):
+    """run --png: the seed's two panels for any robot: its path, and each of its controls
+    against the box's top (matplotlib's own Line2D objects read back, not the pixels)."""
+    pytest.importorskip("matplotlib")
+    from harness import plot
+    from harness.experiment import run_scenario
+    from harness.scenarios import resolve
+
+    run = run_scenario(resolve("thrusterbot-wind", ["task.duration=1"]), seed=0)
+    figures = []
+    plt = plot.require_matplotlib()
+    close = plt.close
+    plt.close = lambda fig=None: figures.append(fig)  # keep the figure to read it back
+    try:
+        written = plot.write_figure(run, tmp_path / "bot.png")
+    finally:
+        plt.close = close
+    assert written.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    world, control = figures[0].axes
+    executed = next(line for line in world.lines if line.get_label().startswith("executed"))
+    np.testing.assert_array_equal(executed.get_xydata(), run.episode.physics_states[:, :2])
+    labels = [line.get_label() for line in control.lines]
+    assert labels == ["east", "west", "north", "south", "box top"]
+    close(figures[0])

@@ -95,9 +95,6 @@ def command_run(args) -> int:
         args.outputs.plan(args.trajectory)
     record_path = _recording_target(args, f"{name}.rrd")
     figure = None
-    if args.png is not None and scenario.robot != "point-mass":
-        raise UsageError(f"--png draws the point mass's figure; robot {scenario.robot} is drawn "
-                         f"by its recording (--record)")
     if args.png is not None:
         directory = make_directory(args.png, label="--png directory", parents=True)
         figure = check_writable(directory / f"{name}.png", label="--png")

@@ -34,9 +34,7 @@ def write_figure(run: Run, path: str | os.PathLike) -> Path:
     fig, (world, control) = plt.subplots(1, 2, figsize=(12, 4.8), constrained_layout=True)
     if run.scenario.robot != robots.DEFAULT:
         _robot_panels(run, world, control)
-        path = _save(fig, Path(path))
-    plt.close(fig)
-    return path
+        return _closed(plt, fig, path)
     if run.plan is not None:
         world.plot(*run.plan.states[:, :2].T, color="0.6", lw=2, label="trajectory plan")
     world.plot(*episode.physics_states[:, :2].T, color="tab:blue", lw=1.5,
@@ -57,6 +55,10 @@ def write_figure(run: Run, path: str | os.PathLike) -> Path:
                 title=f"{run.scenario.name}: control sequence ({run.scenario.controller})")
     control.grid(alpha=0.3)
     control.legend(loc="lower right", fontsize=8)
+    return _closed(plt, fig, path)
+
+
+def _closed(plt, fig, path: str | os.PathLike) -> Path:
     path = _save(fig, Path(path))
     plt.close(fig)
     return path

@@ -120,7 +120,6 @@ def test_compare_puts_the_mpc_beside_the_pd_baseline(capsys):
     (("compare", "ff-wind", "mpc-wind"), "one robot"),
     (("campaign", "ff-wind", "mpc-wind", "--seeds", "2"), "different robots"),
     (("run", "ff-wind", "--twin"), "does not have yet"),
-    (("run", "ff-wind", "--png", "figures"), "drawn by its recording"),
     (("run", "ff-wind", "--set", "task.duration=15"), "intervals must divide"),
     (("run", "ff-wind", "--set", "mpc.position_weight=-1000"), "position_weight must be a "
      "finite number >= 0, got -1000.0"),

@@ -37,7 +37,7 @@ FLOORS = (
      "harness.robot_metrics", "harness.conformance_robot"),
     # 5: views and statistics of runs
     ("harness.record", "harness.record_entities", "harness.record_robot", "harness.plot",
-     "harness.stats",
+     "harness.stats", "harness.trajectory_file",
      "harness.summary_text", "harness.sequential"),
     ("harness.parallel",),  # 6: executors, workers and their cached setups
     ("harness.campaign",),  # 7: many episodes

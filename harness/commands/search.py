@@ -25,8 +25,9 @@ from harness.errors import PROG, UsageError, flags_named
 from harness.files import check_writable, json_text, make_directory, write_text
 from harness.parallel import WORKER_TIMEOUT
 from harness.scenarios import replay_words
+from harness.search.estimate import DEFAULT_BUDGET, DEFAULT_METHOD
 from harness.search.failure import Failure, parse_fails
-from harness.search.points import Evaluator
+from harness.search.points import Evaluator, robot_problem, still_problem
 
 SEARCH_DIR = Path("recordings") / "search"
 WEATHER = "weather.npz"
@@ -40,9 +41,9 @@ def _configuration(name, overrides, sim, controller, requires):
     from harness.scenarios import Configuration, resolve
 
     scenario = resolve(name, overrides, sim=sim, controller=controller, requires=requires)
-    if scenario.robot != "point-mass":  # its disturbance layout and metrics are not searched
-        raise UsageError(f"falsify and estimate search the point mass's wind only: {name} flies "
-                         f"robot {scenario.robot!r} (docs/how-to/robots.md)")
+    problem = robot_problem(scenario, name)
+    if problem is not None:  # its disturbance layout and metrics are not searched
+        raise UsageError(problem)
     return Configuration(label=name, scenario=scenario, overrides=tuple(overrides), sweep=(),
                          config_hash=scenarios.config_hash(scenario), requires=tuple(requires))
 
@@ -60,10 +61,9 @@ def _prepared(configuration, budget: int, workers: int | None,
     if budget > MAX_EPISODES:
         raise ValueError(f"--budget {budget} is over the limit of {MAX_EPISODES} episodes a "
                          f"search holds (a campaign's too)")
-    if layout(configuration.scenario).n_active == 0:
-        raise ValueError(f"{configuration.label}: no random number moves this scenario (no "
-                         f"wind kicks, gusts or sensor noise), so there is no failing weather "
-                         f"to search for: every episode is the same one (run it)")
+    problem = still_problem(configuration.scenario, configuration.label)
+    if problem is not None:
+        raise ValueError(problem)
     for text in requirements.warnings(configuration.scenario):
         print(f"{PROG}: warning: {text}", file=sys.stderr)
     try:
@@ -287,7 +287,8 @@ def _replay(scenario, failure: Failure, weather_path: Path, recording_path: Path
 
 
 def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controller=None,
-                     requires=(), budget: int = 10_000, method: str = "ce", seed: int = 0,
+                     requires=(), budget: int = DEFAULT_BUDGET, method: str = DEFAULT_METHOD,
+                     seed: int = 0,
                      level_size: int | None = None, workers=None, dask=None, out=None,
                      json_path=None, quiet: bool = False, worker_timeout: float = WORKER_TIMEOUT,
                      outputs=None) -> int:

@@ -26,6 +26,10 @@ from harness.requirements import column as requirement_column
 
 def _statistic_text(verdict) -> str:
     check = verdict.check
+    if check.is_probability:
+        from harness.validate.report import probability_text
+
+        return probability_text(verdict)
     if verdict.value is None:
         return "-"
     if check.is_hard:
@@ -65,9 +69,11 @@ def write_validate_report(directory: str | os.PathLike, report, *,
             # A requirement's robustness is its req_NAME column (what the check judged).
             metric = (check.metric if check.requirement is None else
                       requirement_column(check.requirement))
-            _, values = judged_values(report.rows, own, seeds, metric, other)
-            figure = f"{FIGURES}/{anchor}.png"
-            write_verdict_figure(root / figure, verdict, values)
+            figure = None  # a probability check judged estimate's points, not seeds' rows
+            if not check.is_probability:
+                _, values = judged_values(report.rows, own, seeds, metric, other)
+                figure = f"{FIGURES}/{anchor}.png"
+                write_verdict_figure(root / figure, verdict, values)
             rows.append([f'<a href="#{anchor}">{_e(check.name)}</a>', _e(check.scenario),
                          _e(verdict.controller if other is None else
                             f"{verdict.controller} vs {check.against}"),
@@ -107,13 +113,14 @@ def write_validate_report(directory: str | os.PathLike, report, *,
     return Path(directory) / "index.html"
 
 
-def _check_section(anchor: str, verdict, figure: str, worst: list[dict], metric: str) -> str:
+def _check_section(anchor: str, verdict, figure: str | None, worst: list[dict], metric: str) -> str:
     check = verdict.check
     parts = [f'<section class="check {VERDICT_CLASS[verdict.status]}" id="{anchor}">',
              f"<h2>{_e(check.name)} {_badge(verdict.status)}</h2>",
-             f"<p>{_e(verdict.reason)}</p>",
-             f'<img src="{_e(figure)}" alt="{_e(check.name)}: {_e(check.statistic)} of '
-             f'{_e(metric)}">']
+             f"<p>{_e(verdict.reason)}</p>"]
+    if figure is not None:
+        parts.append(f'<img src="{_e(figure)}" alt="{_e(check.name)}: {_e(check.statistic)} '
+                     f'of {_e(metric)}">')
     if verdict.seeds_hint is not None:
         parts.append(f"<p>About {verdict.seeds_hint} seeds would likely decide it.</p>")
     if worst:

@@ -31,6 +31,9 @@ from harness.search.importance import NoSubspace, subspace_estimate
 from harness.search.points import BudgetExhausted, Evaluator
 
 METHODS = ("ce", "subset", "mc")
+# `estimate`'s defaults (--budget, --method), and a suite's probability check's.
+DEFAULT_METHOD = "ce"
+DEFAULT_BUDGET = 10_000
 CONDITIONAL_PROBABILITY = 0.1  # p0 of each subset level (see the module doc)
 PROPOSAL_RANGE = 2.0  # of the Metropolis proposal, standard deviations
 LEVELS = 5  # levels the default budget is split into: P down to p0^5 = 1e-5
@@ -90,7 +93,7 @@ def least_budget(method: str, directions: int) -> tuple[int, str]:
     return 1, "one episode"
 
 
-def estimate(evaluator: Evaluator, *, method: str = "ce", seed: int = 0,
+def estimate(evaluator: Evaluator, *, method: str = DEFAULT_METHOD, seed: int = 0,
              level_size: int | None = None) -> FailureProbability:
     """P(failure) within the evaluator's budget.
 

@@ -58,6 +58,24 @@ def space(scenario) -> Space:
     return Space(layout(scenario))
 
 
+def robot_problem(scenario, name: str) -> str | None:
+    """Why falsify and estimate cannot search this scenario's robot, or None: they search the
+    point mass's wind (its disturbance layout and metrics); the free-flyer is not searched."""
+    if scenario.robot != "point-mass":
+        return (f"falsify and estimate search the point mass's wind only: {name} flies robot "
+                f"{scenario.robot!r} (docs/how-to/robots.md)")
+    return None
+
+
+def still_problem(scenario, name: str) -> str | None:
+    """Why there is nothing to search, or None: no random number moves the scenario."""
+    if layout(scenario).n_active == 0:
+        return (f"{name}: no random number moves this scenario (no wind kicks, gusts or sensor "
+                f"noise), so there is no failing weather to search for: every episode is the "
+                f"same one (run it)")
+    return None
+
+
 def evaluate_chunk(configuration, failure: Failure, Z: np.ndarray, first: int) -> list[dict]:
     """The rows of episodes at the points Z (k, size) of one configuration: what a worker runs.
 

@@ -67,7 +67,9 @@ def table_text(report: Report) -> str:
     rows = []
     for v in report.verdicts:
         check = v.check
-        if v.value is None:
+        if check.is_probability:
+            statistic = probability_text(v)
+        elif v.value is None:
             statistic = "-"
         elif check.is_hard:
             statistic = f"worst {v.value:.4g}"
@@ -91,6 +93,16 @@ def table_text(report: Report) -> str:
                  f"{counts[INCONCLUSIVE]} inconclusive ({report.episodes} episodes run"
                  f"{against}, {report.elapsed_s:.0f} s)")
     return "\n".join(lines)
+
+
+def probability_text(verdict: Verdict) -> str:
+    """A probability check's statistic cell: P with its interval, or the bound estimate
+    stated where its levels did not reach the failure domain."""
+    if verdict.ci is None:
+        return "-"
+    if verdict.value is None:
+        return f"P < {verdict.ci[1]:.3g} (not reached)"
+    return f"P {verdict.value:.3g} [{verdict.ci[0]:.3g}, {verdict.ci[1]:.3g}]"
 
 
 def json_report(report: Report) -> str:
@@ -141,6 +153,9 @@ def junit_xml(report: Report) -> str:
         if v.ci is not None:
             ElementTree.SubElement(own, "property", {
                 "name": f"95 % {v.interval}", "value": f"[{v.ci[0]:.6g}, {v.ci[1]:.6g}]"})
+        for key in ("method", "failures_seen", "reached") if v.estimate else ():
+            ElementTree.SubElement(own, "property", {"name": f"estimate {key}",
+                                                     "value": str(v.estimate[key])})
         ElementTree.SubElement(case, "system-out").text = details
     for element in suite.iter():
         element.attrib = {k: xml_safe(v) for k, v in element.attrib.items()}

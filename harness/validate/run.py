@@ -155,17 +155,53 @@ def validate(suite: Suite, *,
             raise ValueError(f"controller {spec}: a lambda, closure or controller object runs "
                              f"in this process only, not on {executor.description}; give a "
                              f"module-level factory")
-        if fixed:
-            report = _validate_fixed(suite, planned, spec, seeds, directory, progress,
+        started = time.perf_counter()
+        # Probability checks run `estimate`, not campaigns (harness.validate.probability); the
+        # others run as they always have, sequential or --fixed.
+        campaigns = [entry for entry in planned if not entry[0].is_probability]
+        report = None
+        if campaigns and fixed:
+            report = _validate_fixed(suite, campaigns, spec, seeds, directory, progress,
                                      executor)
-        else:
+        elif campaigns:
             from harness.validate.rounds import validate_sequential
 
-            report = validate_sequential(suite, planned, controller=spec, seeds=seeds,
+            report = validate_sequential(suite, campaigns, controller=spec, seeds=seeds,
                                          executor=executor, directory=directory,
                                          progress=progress, max_seeds=max_seeds,
                                          round_size=round_size)
-    return flag_nonconforming(flag_unreproduced(report))
+        if report is not None:
+            report = flag_nonconforming(flag_unreproduced(report))
+        from harness.validate.probability import run_probability_checks
+
+        estimated, spent = run_probability_checks(suite, planned, executor, progress)
+    return _merged(suite, spec, planned, report, estimated, spent, fixed,
+                   time.perf_counter() - started)
+
+
+def _merged(suite: Suite, controller: str, planned, report: Report | None, estimated: dict,
+            spent: int, fixed: bool, elapsed: float) -> Report:
+    """The campaigns' report and the probability checks' verdicts in the suite's order. A
+    probability check judged no campaign rows: its `judged` entry is (None, None, range(0)),
+    and the `spent` episodes of their estimates count in `episodes` and in `fixed_episodes`
+    (--fixed runs them the same)."""
+    if not estimated and report is not None:
+        return report
+    verdicts, judged = [], []
+    campaign = iter(() if report is None else zip(report.verdicts, report.judged, strict=True))
+    for index in range(len(planned)):
+        if index in estimated:
+            verdicts.append(estimated[index])
+            judged.append((None, None, range(0)))
+        else:
+            verdict, what = next(campaign)
+            verdicts.append(verdict)
+            judged.append(what)
+    return Report(suite=suite, controller=controller, verdicts=tuple(verdicts),
+                  elapsed_s=elapsed, episodes=spent + (0 if report is None else report.episodes),
+                  fixed=fixed, fixed_episodes=spent + (0 if report is None else
+                                                       report.fixed_episodes or 0),
+                  rows=None if report is None else report.rows, judged=tuple(judged))
 
 
 def _validate_fixed(suite: Suite, planned, controller: str, seeds: int | None, directory,

@@ -29,7 +29,13 @@ SUITES_DIR = Path(__file__).resolve().parent.parent / "suites"
 DEFAULT_SUITE = SUITES_DIR / "default.toml"
 UNDER_TEST = "under-test"  # a check's controller: the one being validated
 DEFAULT_CONTROLLER = "mpc"
-STATISTICS = ("median", "p90", "p99", "mean", "max", "rate", "paired")
+STATISTICS = ("median", "p90", "p99", "mean", "max", "rate", "paired", "probability")
+PROBABILITY = "probability"
+# The fields a probability check takes (harness.validate.probability): what `estimate` takes.
+# A [defaults] field outside them is not applied to it; one in its own table is refused.
+PROBABILITY_FIELDS = ("name", "scenario", "statistic", "fails", "threshold", "budget", "method",
+                      "overrides", "controller", "sim")
+PROBABILITY_ONLY = ("fails", "budget", "method")
 COMPARATORS = ("<", "<=", ">", ">=")
 # The scalar columns of a campaign row that a check may judge (the run JSON, flattened).
 METRICS = SCALARS
@@ -59,6 +65,11 @@ class Check:
       bounds: [lo, hi] the metric always lies in; a "mean" is sequential only with them.
       max_seeds: the sequential ceiling (None: 4 x seeds).
       formula: for a requirement metric, its STL formula (resolved when the suite is loaded).
+      fails, budget, method: statistic "probability" only (harness.validate.probability):
+        the failure as `estimate --fails` takes it ("METRIC OP VALUE" or
+        "requirement:NAME"), estimate's episodes at most and its method; the claim is
+        P(fails) < threshold. Such a check's metric is the failure's (a campaign column or
+        requirement:NAME), its comparator "<" and its seeds its budget.
     """
 
     name: str
@@ -77,6 +88,13 @@ class Check:
     bounds: tuple[float, float] | None = None
     max_seeds: int | None = None
     formula: str | None = None
+    fails: str | None = None
+    budget: int | None = None
+    method: str | None = None
+
+    @property
+    def is_probability(self) -> bool:
+        return self.statistic == PROBABILITY
 
     @property
     def is_hard(self) -> bool:
@@ -148,7 +166,7 @@ def load_suite(path: str | Path | None = None) -> Suite:
             raise SuiteError(f"suite {path}: check #{index + 1}: expected a [[check]] table, "
                              f"got {_short(entry)}")
         label = f"suite {path}: check {_short(entry.get('name', f'#{index + 1}'))}"
-        check = _check(label, {**defaults, **entry}, requirements)
+        check = _check(label, _merged(label, defaults, entry), requirements)
         if check.seeds > MAX_EPISODES:
             raise SuiteError(f"{label}: field 'seeds': {check.seeds:.3g} is over the limit of "
                              f"{MAX_EPISODES} episodes a campaign holds")
@@ -164,6 +182,33 @@ def load_suite(path: str | Path | None = None) -> Suite:
     _check_unused(path, requirements, checks)
     return Suite(name=path.stem, path=path, checks=tuple(checks), first_seed=first_seed,
                  requirements=tuple(requirements.values()))
+
+
+def _merged(label: str, defaults: dict[str, Any], entry: dict[str, Any]) -> dict[str, Any]:
+    """The check's table over [defaults], each default applied only where the check's
+    statistic uses it (a suite may default `seeds` for its quantile checks and `budget` for
+    its probability checks); a field of the check's own table that its statistic does not use
+    is refused, naming what it takes."""
+    statistic = entry.get("statistic", defaults.get("statistic"))
+    unknown = set(entry) - _FIELDS
+    if unknown:  # said as before, whatever the statistic
+        raise SuiteError(f"{label}: unknown field {sorted(unknown)[0]!r}; fields: "
+                         f"{', '.join(sorted(_FIELDS))}")
+    if statistic == PROBABILITY:
+        stray = sorted(set(entry) - set(PROBABILITY_FIELDS))
+        if stray:
+            raise SuiteError(f"{label}: field {stray[0]!r}: a probability check is judged on "
+                             f"estimate's 95 % interval of P(fails) against threshold, not on "
+                             f"a {stray[0]}; it takes {', '.join(PROBABILITY_FIELDS)}")
+        applied = {k: v for k, v in defaults.items() if k in PROBABILITY_FIELDS}
+    else:
+        stray = sorted(set(entry) & set(PROBABILITY_ONLY))
+        if stray:
+            raise SuiteError(f"{label}: field {stray[0]!r}: only statistic \"probability\" "
+                             f"takes {', '.join(PROBABILITY_ONLY)} (this check's is "
+                             f"{_short(statistic)}); remove it")
+        applied = {k: v for k, v in defaults.items() if k not in PROBABILITY_ONLY}
+    return {**applied, **entry}
 
 
 def _sequential_fields(label: str, entry: dict[str, Any]) -> dict[str, Any]:
@@ -194,6 +239,10 @@ def _check(label: str, entry: dict[str, Any], requirements: dict[str, Requiremen
     if unknown:
         raise SuiteError(f"{label}: unknown field {sorted(unknown)[0]!r}; fields: "
                          f"{', '.join(sorted(_FIELDS))}")
+    if entry.get("statistic") == PROBABILITY:
+        from harness.validate.probability import probability_check
+
+        return probability_check(label, entry, requirements)
     for field in _REQUIRED:
         if field not in entry:
             raise SuiteError(f"{label}: field {field!r} is missing")
@@ -256,16 +305,30 @@ def _check(label: str, entry: dict[str, Any], requirements: dict[str, Requiremen
                   radius=None if entry.get("radius") is None else float(entry["radius"]),
                   against=entry.get("against"), hard=bool(entry.get("hard", False)), sim=sim,
                   formula=formula, **_sequential_fields(label, entry))
-    try:  # the overrides and controllers must resolve now, before any episode runs
+    resolved(label, check)  # the overrides and controllers resolve now, before any episode
+    return check
+
+
+def resolved(label: str, check: Check) -> list[Configuration]:
+    """The check's configurations (one per controller it runs, the default controller for the
+    one under test), each within its budgets and its controller importable: now, before any
+    episode runs.
+
+    Raises:
+      SuiteError: naming the check.
+    """
+    out = []
+    try:
         for controller in controllers_of(check, DEFAULT_CONTROLLER):
-            check_budgets([configuration_of(check, controller)])  # fits, as run requires
+            out.append(configuration_of(check, controller))
+            check_budgets([out[-1]])  # fits, as run requires
             if controller not in robots.builtin_controllers():
                 from harness.experiment import load_factory
 
                 load_factory(controller)  # a module that cannot be imported: bad input
     except ValueError as error:
         raise SuiteError(f"{label}: {error}") from None
-    return check
+    return out
 
 
 def _check_types(label: str, entry: dict[str, Any]) -> None:

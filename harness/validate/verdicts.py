@@ -45,6 +45,9 @@ class Verdict:
       decided_at: sequential: the episode count at which the verdict was first reached.
       max_seeds: sequential: the ceiling.
       interval: "CI" (fixed-n, harness.stats) or "CS" (an anytime-valid confidence sequence).
+      estimate: a probability check's estimate (harness.validate.probability): method,
+        episodes, failures_seen, reached, probability, upper_bound, cov, seed, budget_hint;
+        else None.
     """
 
     check: Check
@@ -60,6 +63,7 @@ class Verdict:
     decided_at: int | None = None
     max_seeds: int | None = None
     interval: str = "CI"
+    estimate: dict | None = None
 
     @property
     def margin(self) -> float | None:
@@ -69,6 +73,8 @@ class Verdict:
         (> 0 for `<` and `>`), and the margin is < 0 by how much more it would need. None
         where there is nothing to measure (episodes that raised or diverged, no value, no
         interval): nothing shows the claim holds."""
+        if self.check.is_probability:  # P < t: t minus the interval's upper end
+            return None if self.ci is None else float(self.check.threshold - self.ci[1])
         if self.value is None:
             return None
         if self.check.is_hard:
@@ -85,6 +91,8 @@ class Verdict:
     def normalised_margin(self) -> float | None:
         """margin / |threshold| (margin itself where the threshold is 0): comparable across
         checks in different units, as a tuner's least margin over a suite compares them."""
+        if self.check.is_probability:
+            return probability_margin(self.check.threshold, self.ci)
         margin = self.margin
         if margin is None:
             return None
@@ -99,7 +107,26 @@ class Verdict:
                 "seeds_hint": self.seeds_hint, "episodes": self.n, "stopped": self.stopped,
                 "decided_at": self.decided_at, "max_seeds": self.max_seeds,
                 "interval": self.interval, "margin": self.margin,
-                "normalised_margin": self.normalised_margin}
+                "normalised_margin": self.normalised_margin, "estimate": self.estimate}
+
+
+def probability_margin(threshold: float, ci: tuple[float, float] | None) -> float | None:
+    """A probability check's normalised margin: ln(threshold / the interval's upper end).
+
+    Positive exactly when the check PASSes (upper end below the threshold), as every margin.
+    Why the logarithm and not (t - high) / t, the other checks' normalisation: a probability
+    lives on a log scale (estimate's interval is log-normal, p / s .. p s), and (t - high) / t
+    is capped at 1 however far below the threshold P is, while one decade above the threshold
+    would count -9 and two decades -99, swamping every other check in a tuner's least margin
+    and its violation. ln(t / high) is +-ln 10 a decade either way, and near the threshold,
+    where a least margin decides, it is (t - high) / t to first order: 1 - x = -ln x + O((1 -
+    x)^2), so it compares with the other checks' normalised margins where it matters. Natural
+    log, not log10, for that first-order agreement (log10 would be 2.3 times smaller there).
+    None without an interval (the estimate failed); +inf for an upper end of 0."""
+    if ci is None:
+        return None
+    high = ci[1]
+    return math.inf if high <= 0 else math.log(threshold / high)
 
 
 def judge_interval(value: float | None, ci: tuple[float, float] | None, comparator: str,

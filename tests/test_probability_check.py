@@ -141,6 +141,16 @@ def test_the_python_api_and_fixed_mode_judge_the_same(tmp_path, executor):
     assert report.fixed and report.verdicts[0].stopped == "budget"
     low, high = report.verdicts[0].ci
     assert low <= EXACT <= high
+    # A tuner's objective counts it as an interval check: its log margin among the others'.
+    from harness.tune.suite import least_interval_margin
+
+    assert least_interval_margin(report) == pytest.approx(math.log(EXACT / 10 / report.verdicts[
+        1].ci[1]))
+    # The HTML report shows it (no figure of seeds: it judged estimate's points).
+    from harness.html_report import write_validate_report
+
+    page = write_validate_report(tmp_path / "html", report).read_text()
+    assert "ten times below P" in page and f"P {report.verdicts[0].value:.3g}" in page
 
 
 def test_a_requirement_failure_is_the_same_event(tmp_path, executor):

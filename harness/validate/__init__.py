@@ -9,6 +9,8 @@ rows and a check; the table, the JSON report and the JUnit XML file are views of
                 + check -> verdict, pure
   stopping      judge_sequential: a check's verdict from its confidence sequence, at each look
   rounds        validate_sequential: rounds of episodes until every check is decided
+  probability   probability checks: P(fails) < threshold on `estimate`'s 95 % interval, not
+                on a campaign (parsed, run and judged there)
   report        Report (least_margin) and its views: table_text, json_report, junit_xml
   run           validate(suite, controller=name | factory | object, overrides, executor)
 

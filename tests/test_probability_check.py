@@ -236,3 +236,18 @@ def test_the_command_says_a_bad_probability_check_in_one_line(tmp_path, capsys):
     assert main(["validate", str(path)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "check 'c'" in err and "ce, subset, mc" in err
+
+
+def test_a_suite_of_probability_checks_only_runs_no_campaign(tmp_path, executor):
+    """Plain Monte Carlo on 400 episodes: at P = 1.08e-4 most likely no failure, so P is
+    Wilson's upper end at most (9.5e-3 for none), below 0.05; the HTML report still writes."""
+    path = tmp_path / "suite.toml"
+    path.write_text(HEAD + check("mc", 0.05, extra='method = "mc"').replace(
+        f"budget = {BUDGET}", "budget = 400"))
+    report = validate(load_suite(path), executor=executor)
+    (verdict,) = report.verdicts
+    assert verdict.status == PASS and report.episodes == 400 == verdict.n
+    assert verdict.ci[1] < 0.05 and "plain Monte Carlo" in verdict.estimate["method"]
+    from harness.html_report import write_validate_report
+
+    assert write_validate_report(tmp_path / "html", report).exists()

@@ -201,7 +201,9 @@ def _merged(suite: Suite, controller: str, planned, report: Report | None, estim
                   elapsed_s=elapsed, episodes=spent + (0 if report is None else report.episodes),
                   fixed=fixed, fixed_episodes=spent + (0 if report is None else
                                                        report.fixed_episodes or 0),
-                  rows=None if report is None else report.rows, judged=tuple(judged))
+                  # no campaign: no rows, but a table (the HTML report reads it)
+                  rows=pa.table({}) if report is None else report.rows,
+                  judged=tuple(judged))
 
 
 def _validate_fixed(suite: Suite, planned, controller: str, seeds: int | None, directory,

@@ -1,6 +1,6 @@
 """Failure search against exact answers and plain Monte Carlo, and a search row's cost.
 
-    .venv/bin/python benchmarks/failures.py [--part exact|mpc|rows|all] [--mc 400000]
+    .venv/bin/python benchmarks/failures.py [--part exact|mpc|rows|tail|all] [--mc 400000]
 
 exact: the open-loop plan on the ideal model, R = 30 m, where P(||p|| > R) = exp(-R^2 /
   (2 sigma^2)) = 2.80e-5 and beta = R / sigma = 4.579 (sigma^2 = 0.1 dt^2 sum_{m<=50} m^2):
@@ -11,6 +11,11 @@ mpc: the seed's MPC in the seed's wind (ideal model: 4e5 MuJoCo episodes take ~2
   error, against estimates (cross entropy, subset sampling) of 10 000 episodes each;
   falsify's design point at 8 m.
 rows: what a campaign row costs beyond its episode (analytic, steps=1, in one process).
+tail: deeper, in fewer episodes, the subspace from model gradients (no episode) against
+  finite differences: the open loop beyond 40 m (P = 8.05e-9 on the ideal model; 1.40e-8 on
+  MuJoCo, whose kicks push during their interval) in 4 000 episodes over --repeats seeds, and
+  the seed's MPC beyond 10 m in 3 000 (ideal model) against the 400 000-episode Monte Carlo
+  value of the mpc part.
 """
 
 from __future__ import annotations
@@ -22,6 +27,10 @@ import time
 import numpy as np
 
 SIGMA = math.sqrt(0.1 * 0.1**2 * sum(m * m for m in range(51)))
+# On MuJoCo a kick is a force over its interval: its lever is (50.5 - m) dt, not (50 - m) dt.
+SIGMA_MUJOCO = math.sqrt(0.1 * 0.1**2 * sum((m + 0.5) ** 2 for m in range(51)))
+# The mpc part's plain Monte Carlo at 10 m (400 000 episodes, ideal model, 2026-12-20).
+MPC_10M = (9.2e-4, 8.3e-4, 1.02e-3)
 
 
 def _evaluator(name, fails, executor, budget, sim="analytic", overrides=()):
@@ -104,6 +113,44 @@ def mpc(executor, mc: int) -> None:
           f"{time.perf_counter() - started:.0f} s")
 
 
+def _tail_cell(label, name, fails, truth, budget, repeats, executor, *, sim, gradient,
+               controller=None) -> None:
+    from harness.search.estimate import estimate
+
+    overrides = () if controller is None else (f"controller={controller}",)
+    errors, covered, seconds, passes = [], 0, [], 0
+    for seed in range(repeats):
+        evaluator = _evaluator(name, fails, executor, budget, sim=sim, overrides=overrides)
+        started = time.perf_counter()
+        found = estimate(evaluator, seed=seed, gradient=gradient)
+        seconds.append(time.perf_counter() - started)
+        passes += evaluator.model_passes
+        errors.append(found.probability / truth[0] - 1 if found.reached else math.nan)
+        covered += found.reached and found.ci[0] <= truth[0] <= found.ci[1]
+    errors = np.array(errors)
+    within = int(np.sum(np.abs(errors) < 0.3))
+    print(f"  {label}, {gradient}: {budget} episodes, within +-30 % on {within} of {repeats}, "
+          f"covering on {covered}, relative error median {np.nanmedian(errors):+.2f} "
+          f"(from {np.nanmin(errors):+.2f} to {np.nanmax(errors):+.2f}), {passes / repeats:.0f} "
+          f"model passes and {np.median(seconds):.1f} s an estimate (median)", flush=True)
+
+
+def tail(executor, repeats: int) -> None:
+    ideal = math.exp(-40**2 / (2 * SIGMA**2))
+    mujoco = math.exp(-40**2 / (2 * SIGMA_MUJOCO**2))
+    print(f"open loop beyond 40 m: P = {ideal:.4g} (ideal), {mujoco:.4g} (MuJoCo)")
+    for gradient in ("model", "fd"):
+        _tail_cell("ideal", "lqr-wind", "final_position_error > 40", (ideal,), 4000, repeats,
+                   executor, sim="analytic", gradient=gradient)
+    _tail_cell("MuJoCo", "lqr-wind", "final_position_error > 40", (mujoco,), 4000,
+               max(3, repeats // 3), executor, sim="mujoco", gradient="model")
+    print(f"the seed's MPC beyond 10 m, ideal model: Monte Carlo {MPC_10M[0]:.3g} "
+          f"[{MPC_10M[1]:.3g}, {MPC_10M[2]:.3g}]")
+    for gradient in ("model", "fd"):
+        _tail_cell("ideal", "mpc-wind", "final_position_error > 10", MPC_10M, 3000,
+                   max(3, repeats // 3), executor, sim="analytic", gradient=gradient)
+
+
 def rows() -> None:
     from harness.campaign.rows import episode_row, setup_for
     from harness.experiment import run_seed
@@ -128,7 +175,8 @@ def rows() -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--part", choices=("exact", "mpc", "rows", "all"), default="all")
+    parser.add_argument("--part", choices=("exact", "mpc", "rows", "tail", "all"),
+                        default="all")
     parser.add_argument("--repeats", type=int, default=10)
     parser.add_argument("--mc", type=int, default=400_000)
     parser.add_argument("--workers", type=int, default=2)
@@ -140,8 +188,10 @@ def main() -> None:
     with threadpool_limits(1, user_api="blas"):
         if args.part in ("rows", "all"):
             rows()
-        if args.part in ("exact", "mpc", "all"):
+        if args.part in ("exact", "mpc", "tail", "all"):
             with open_executor(workers=args.workers) as executor:
+                if args.part in ("tail", "all"):
+                    tail(executor, args.repeats)
                 if args.part in ("exact", "all"):
                     exact(executor, args.repeats)
                 if args.part in ("mpc", "all"):

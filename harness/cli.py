@@ -89,7 +89,8 @@ def _cmd_estimate(args) -> int:
                             budget=args.budget, method=args.method, seed=args.seed,
                             level_size=args.level_size, workers=args.workers, dask=args.dask,
                             out=args.out, json_path=args.json, quiet=args.quiet,
-                            worker_timeout=args.worker_timeout, outputs=args.outputs)
+                            worker_timeout=args.worker_timeout, outputs=args.outputs,
+                            gradient=args.gradient)
 
 
 def _cmd_validate(args) -> int:

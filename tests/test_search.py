@@ -9,9 +9,11 @@ import pytest
 
 from harness.parallel import open_executor
 from harness.scenarios import configurations
+from harness.search import importance
 from harness.search.estimate import estimate
 from harness.search.failure import FailureError, parse_fails
 from harness.search.falsify import falsify
+from harness.search.importance import MODEL_GRADIENTS
 from harness.search.points import BudgetExhausted, Evaluator, space
 
 DT = 0.1
@@ -384,6 +386,22 @@ def test_cross_entropy_on_the_real_plant(executor):
     assert found.reached and found.episodes == 1500
     assert "2-dimensional subspace" in found.method
     assert abs(math.log(found.probability / exact)) < 3 * found.cov
+
+
+def test_cross_entropy_finds_its_subspace_from_model_gradients_alone(executor, monkeypatch):
+    """Deeper in fewer episodes: the open loop beyond 35 m (P = 6.3e-7 exactly) in 1 500
+    episodes, the subspace from model passes (none of the budget: every episode is a level's),
+    within 3 of its own standard deviations (log scale) and its interval covering the truth;
+    the same seed's estimate is the same on any number of workers, so this is no coin flip."""
+    exact = math.exp(-35**2 / (2 * SIGMA_IDEAL**2))
+    search = evaluator(executor, "final_position_error > 35", budget=1500)
+    monkeypatch.setattr(importance, "_subspace", lambda *a: pytest.fail("differences ran"))
+    found = estimate(search, seed=0, gradient="model")
+    assert found.reached and found.episodes == 1500
+    assert search.model_passes == MODEL_GRADIENTS  # no finite difference ran
+    assert "2-dimensional subspace" in found.method
+    assert abs(math.log(found.probability / exact)) < 3 * found.cov
+    assert found.ci[0] <= exact <= found.ci[1]
 
 
 INTERRUPTED_SUBSET = """

@@ -119,6 +119,11 @@ def parser() -> argparse.ArgumentParser:
     estimate.add_argument("--method", choices=("ce", "subset", "mc"), default="ce",
                           help="ce: cross-entropy importance sampling in the failure's "
                           "subspace (default); subset: subset sampling; mc: plain Monte Carlo")
+    estimate.add_argument("--gradient", choices=("model", "fd"),
+                          help="how --method ce finds the failure's subspace: model: "
+                          "gradients from passes through the ideal model and the "
+                          "controller's du/dx, no episode; fd: finite differences, one episode "
+                          "a direction (default: model where the controller gives du/dx)")
     estimate.add_argument("--level-size", type=int, metavar="N",
                           help="episodes per level, from 100: ce's (default budget / 10, "
                           "and 300 where the budget holds 5 such levels) or subset sampling's "

@@ -95,6 +95,23 @@ def _gradient(requested: str | None, setup, failure) -> str:
     return "model" if reason is None and scenario.sim.plant == "analytic" else "fd"
 
 
+def _subspace_gradient(requested: str | None, setup, failure, method: str) -> str:
+    """estimate's --gradient: how cross entropy finds its subspace. Model passes wherever they
+    apply, on MuJoCo too (the twin's gradients: a subspace a little off costs variance, never
+    bias, since the importance weights are exact), else finite differences; `--gradient model`
+    where none applies is refused as falsify refuses it, and either with another --method."""
+    if requested is not None and method != "ce":
+        raise ValueError(f"--gradient is how --method ce finds its subspace; --method {method} "
+                         f"takes no gradient")
+    if requested is not None:
+        return _gradient(requested, setup, failure)
+    if method != "ce":
+        return "fd"
+    from harness.search.gradient import unsupported
+
+    return "model" if unsupported(setup.scenario, failure, setup.controller) is None else "fd"
+
+
 def _directory(out: str | None, kind: str, name: str, words: list[str]) -> Path:
     """--out, or recordings/search/<kind>-<scenario>-<hash of the command>; refused when it
     holds anything already (another search's rows or weather would be mixed in or shown as
@@ -291,8 +308,9 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
                      seed: int = 0,
                      level_size: int | None = None, workers=None, dask=None, out=None,
                      json_path=None, quiet: bool = False, worker_timeout: float = WORKER_TIMEOUT,
-                     outputs=None) -> int:
-    """`python -m harness estimate`; `outputs` as falsify's."""
+                     outputs=None, gradient: str | None = None) -> int:
+    """`python -m harness estimate`; `outputs` as falsify's; gradient: how cross entropy
+    finds its subspace, model, fd or None (model where a model pass applies)."""
     from harness.parallel import open_executor
     from harness.search.estimate import METHODS, MIN_LEVEL, estimate, least_budget
     from harness.search.falsify import directions
@@ -303,8 +321,9 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
     configuration = _configuration(name, overrides, sim, controller, requires)
     scenario = configuration.scenario
     failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
-    _prepared(configuration, budget, workers, seed, worker_timeout, dask)
-    least, why = least_budget(method, directions(space(scenario).layout).shape[1])
+    setup = _prepared(configuration, budget, workers, seed, worker_timeout, dask)
+    mode = _subspace_gradient(gradient, setup, failure, method)
+    least, why = least_budget(method, directions(space(scenario).layout).shape[1], mode)
     if budget < least:
         raise ValueError(f"--budget {budget} is too small for a trustworthy interval by "
                          f"--method {method} on {name}: {least} at least ({why}), or "
@@ -318,7 +337,8 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
                          f"({budget // 2}: two levels at least), got {level_size!r}")
     words = replay_words(name, overrides, sim=sim, controller=controller, requires=requires)
     directory = _directory(out, "estimate", name,
-                           [*words, fails, budget, method, seed, level_size])
+                           [*words, fails, budget, method, seed, level_size]
+                           + ([] if mode == "fd" else ["--gradient", mode]))
     _outside(json_path, directory)
     with _fresh(directory):
         parts = PartFiles(directory / "results.parquet",
@@ -336,13 +356,15 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
                                                worker_timeout=worker_timeout) as executor:
             evaluator = Evaluator(configuration, failure, executor, budget=budget,
                                   on_rows=parts.write)
-            found = estimate(evaluator, method=method, seed=seed, level_size=level_size)
+            found = estimate(evaluator, method=method, seed=seed, level_size=level_size,
+                             gradient=mode)
         elapsed = time.perf_counter() - started
         data = {"scenario": name, "fails": fails,
                 "probability": found.probability if found.reached else None,
                 "ci": list(found.ci) if found.reached else None, "cov": found.cov,
                 "episodes": found.episodes, "failures_seen": found.failures_seen,
-                "method": found.method, "reached": found.reached,
+                "method": found.method, "reached": found.reached, "gradient": mode,
+                "model_passes": evaluator.model_passes,
                 "upper_bound": None if found.reached else found.probability,
                 "elapsed_s": elapsed}
         if found.reached:
@@ -362,7 +384,10 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
             " (drawn where failures are likely, not by frequency)")
         lines = [f"estimate {name}: P({fails})", head,
                  f"  {found.episodes} episodes, {found.failures_seen} failed{aimed}, "
-                 f"{elapsed:.1f} s; {found.method}", f"  wrote {parts.directory}"]
+                 f"{elapsed:.1f} s; {found.method}"
+                 + ("" if not evaluator.model_passes else
+                    f"; its subspace from {evaluator.model_passes} model gradients"),
+                 f"  wrote {parts.directory}"]
         _say(lines, data, json_path)
         return 0
 

@@ -78,12 +78,16 @@ class FailureProbability:
     levels: tuple[float, ...] = ()
 
 
-def least_budget(method: str, directions: int) -> tuple[int, str]:
+def least_budget(method: str, directions: int, gradient: str = "fd") -> tuple[int, str]:
     """(the budget below which `method` gives no trustworthy interval, why): two subset
     levels; cross entropy's CE_GRADIENTS gradients of `directions` episodes within its share of
-    the budget; plain Monte Carlo none (Wilson's interval holds at any n)."""
+    the budget, or with model gradients (no episode) two levels; plain Monte Carlo none
+    (Wilson's interval holds at any n)."""
     from harness.search.importance import GRADIENT_SHARE
 
+    if method == "ce" and gradient == "model":
+        return 2 * MIN_LEVEL, (f"two levels of {MIN_LEVEL} episodes (the subspace's gradients "
+                               f"are model passes)")
     if method == "ce":
         least = max(2 * MIN_LEVEL, math.ceil(CE_GRADIENTS * directions / GRADIENT_SHARE))
         return least, (f"{CE_GRADIENTS} gradients of g, {directions} episodes each, within "
@@ -94,11 +98,13 @@ def least_budget(method: str, directions: int) -> tuple[int, str]:
 
 
 def estimate(evaluator: Evaluator, *, method: str = DEFAULT_METHOD, seed: int = 0,
-             level_size: int | None = None) -> FailureProbability:
+             level_size: int | None = None, gradient: str = "fd") -> FailureProbability:
     """P(failure) within the evaluator's budget.
 
     Args:
       method: "ce", "subset" or "mc".
+      gradient: how cross entropy finds its subspace: "model" (model passes, no episode;
+        the caller has checked that they apply) or "fd" (finite differences).
       seed: seeds numpy's generator (ce, mc) or OpenTURNS' (subset): the same seed, the same
         estimate, on any number of workers.
       level_size: episodes per subset level (default budget / LEVELS) or per cross-entropy
@@ -108,7 +114,7 @@ def estimate(evaluator: Evaluator, *, method: str = DEFAULT_METHOD, seed: int = 
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     from harness.search.falsify import search_basis
 
-    least, why = least_budget(method, search_basis(evaluator).shape[1])
+    least, why = least_budget(method, search_basis(evaluator).shape[1], gradient)
     if evaluator.budget < least:
         raise ValueError(f"budget {evaluator.budget} is too small for a trustworthy interval "
                          f"by {method}: {least} at least ({why})")
@@ -121,14 +127,15 @@ def estimate(evaluator: Evaluator, *, method: str = DEFAULT_METHOD, seed: int = 
         # on the exact case at R = 20, 1 500 episodes, 100 seeds: 86 % against 93 % at 300).
         default = max(MIN_LEVEL, min(300, evaluator.budget // 5),
                       evaluator.budget // CE_LEVELS)
-        return _cross_entropy(evaluator, seed, level_size or default)
+        return _cross_entropy(evaluator, seed, level_size or default, gradient)
     return _subset(evaluator, seed, level_size or max(MIN_LEVEL, evaluator.budget // LEVELS))
 
 
-def _cross_entropy(evaluator: Evaluator, seed: int, level_size: int) -> FailureProbability:
+def _cross_entropy(evaluator: Evaluator, seed: int, level_size: int,
+                   gradient: str = "fd") -> FailureProbability:
     margins, seen = _counting(evaluator)
     try:
-        sampled = subspace_estimate(evaluator, margins, seed, level_size)
+        sampled = subspace_estimate(evaluator, margins, seed, level_size, gradient=gradient)
     except NoSubspace as why:
         left, reason = evaluator.left, str(why)
         if left < 2 * MIN_LEVEL:

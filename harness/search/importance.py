@@ -26,6 +26,13 @@ under-covers a half-space). Measured on the exact ring (benchmarks/estimate_cove
 repetitions a cell): the 95 % interval covered 91-98 % at budgets of 1 360 to 10 000 and R =
 20, 25, 30 m, reaching the failure domain in every repetition.
 
+With model gradients (`gradient="model"`: one pass of the closed loop's adjoint on the
+planning model, harness.search.gradient, no episode) the subspace costs nothing of the budget:
+MODEL_GRADIENTS of them, at the lowest first-level points, span it over every active normal.
+On MuJoCo they are the twin's: a subspace a little off MuJoCo's costs variance, never bias,
+since the weights are exact whatever V is. A point whose pass gives no gradient (a weakly
+active MPC bound) is left out; with none left, finite differences take over as above.
+
 When the gradients do not share a subspace (k reaches the number of gradients: the failure
 needs every direction, as the outside of a sphere does) importance sampling in V would be a
 poor bet: the caller falls back to subset sampling with the rest of the budget.
@@ -48,6 +55,9 @@ GRADIENTS = 5  # gradients of g (at the lowest first-level points) that span the
 # 102 a gradient, this allows 4).
 GRADIENT_SHARE = 0.3
 ENERGY = 0.999  # of the gradients' outer products the subspace holds
+# Model gradients cost no episode: enough of them to tell a subspace of up to 7 directions
+# from none, for the adjoint passes' wall time (~an episode's each, spread over the workers).
+MODEL_GRADIENTS = 8
 DEFENSIVE = 0.1  # share of points drawn from the nominal law (bounds a weight by 1 / it)
 RADIAL = 0.3  # share drawn from N(0, scale I) on the subspace: every direction of it
 BATCH = 1000  # final-stage episodes per batch handed to the executor
@@ -76,9 +86,11 @@ class NoSubspace(Exception):
     as there are gradients, none moves g, or the budget holds no gradient)."""
 
 
-def subspace_estimate(evaluator: Evaluator, margins, seed: int, level_size: int) -> Sampled:
+def subspace_estimate(evaluator: Evaluator, margins, seed: int, level_size: int, *,
+                      gradient: str = "fd") -> Sampled:
     """P(failure) by cross-entropy importance sampling in the failure's subspace, levels of
-    level_size episodes; `margins` is evaluator.margins or a counting wrapper of it.
+    level_size episodes; `margins` is evaluator.margins or a counting wrapper of it; the
+    subspace from model passes (gradient="model") or finite differences ("fd").
 
     Raises:
       NoSubspace: see the module doc (the caller falls back).
@@ -92,7 +104,9 @@ def subspace_estimate(evaluator: Evaluator, margins, seed: int, level_size: int)
         while evaluator.left > 0:
             margins(rng.standard_normal((min(BATCH, evaluator.left), evaluator.space.size)))
         return Sampled(None, None, (0.0,), 0, reached=True, first_level=True)
-    V = _subspace(evaluator, margins, Y, G)
+    V = (_model_subspace(evaluator, Y, G) if gradient == "model" else None)
+    if V is None:
+        V = _subspace(evaluator, margins, Y, G)
     density = Density(np.zeros(V.shape[1]), np.eye(V.shape[1]))
     v, weights, thresholds = Y @ V, np.ones(n), []
     while True:
@@ -163,6 +177,35 @@ def _subspace(evaluator: Evaluator, margins, Y: np.ndarray, G: np.ndarray) -> np
         raise NoSubspace(f"the margin's gradients at {count} points span {k} directions: no "
                          f"low-dimensional failure subspace")
     return np.asarray(basis @ vectors[:, :k])
+
+
+def _model_subspace(evaluator: Evaluator, Y: np.ndarray, G: np.ndarray) -> np.ndarray | None:
+    """(n_active, k) orthonormal columns spanned by model gradients of g at the
+    MODEL_GRADIENTS lowest first-level points (no episode), k the fewest singular directions
+    holding ENERGY; None when no pass gave a gradient (the caller takes differences).
+
+    Raises:
+      NoSubspace: the gradients span as many directions as there are of them.
+    """
+    found = evaluator.gradients(Y[np.argsort(G)[:MODEL_GRADIENTS]])
+    directions = []
+    for passed in found:
+        if passed.gradient is None:
+            continue
+        size = float(np.linalg.norm(passed.gradient))
+        if size > 0.0 and math.isfinite(size):
+            directions.append(passed.gradient / size)
+    if not directions:
+        return None
+    # The right singular vectors of D are the eigenvectors of D^T D, without forming the
+    # (n_active, n_active) matrix (gusts make n_active thousands).
+    _, values, vectors = np.linalg.svd(np.array(directions), full_matrices=False)
+    energy = values**2
+    k = int(np.searchsorted(np.cumsum(energy) / energy.sum(), ENERGY) + 1)
+    if k >= len(directions) and len(directions) > 1:
+        raise NoSubspace(f"the margin's model gradients at {len(directions)} points span {k} "
+                         f"directions: no low-dimensional failure subspace")
+    return vectors[:k].T
 
 
 class Density:

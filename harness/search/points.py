@@ -183,8 +183,14 @@ class Evaluator:
     def gradient(self, y: np.ndarray):
         """One model pass at y (space.size,), on a worker: a ModelGradient (its gradient over
         the space's coordinates, or None and why). Counted in model_passes, not episodes."""
-        Z = self.space.embed(np.asarray(y, dtype=float))
-        future = self.executor.submit(gradient_chunk, self.configuration, self.failure, Z)
-        (found,) = self.executor.results([future])[0]
-        self.model_passes += 1
+        return self.gradients(np.asarray(y, dtype=float)[None])[0]
+
+    def gradients(self, Y: np.ndarray) -> list:
+        """Model passes at the rows of Y (k, space.size), spread over the workers: a
+        ModelGradient each, in order. Counted in model_passes, not episodes."""
+        Z = self.space.embed(np.atleast_2d(np.asarray(Y, dtype=float)))
+        futures = [self.executor.submit(gradient_chunk, self.configuration, self.failure,
+                                        Z[i:i + 1]) for i in range(len(Z))]
+        found = [g for chunk in self.executor.results(futures) for g in chunk]
+        self.model_passes += len(found)
         return found

@@ -201,6 +201,7 @@ def _robot_report(run, *, config: bool) -> dict:
         "plan": robot_metrics.plan_report(run.plan, run.plan_error),
         **robot_metrics.summary(run.episode, scenario.task, robot, _stats),
         "conformance": conformance(run),
+        **({"requirements": requirements.report(run)} if scenario.requirements else {}),
     }
 
 

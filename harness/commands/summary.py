@@ -80,13 +80,7 @@ def summary_text(result: Run, data: dict) -> str:
         rows.append(("actuator wait", f"median {data['wait_steps']['median']:g}, max "
                                       f"{data['wait_steps']['max']} physics steps (delay and "
                                       f"latency)"))
-    for name, found in data.get("requirements", {}).items():
-        verdict = (f"no robustness: the formula is {found['undefined']} on this episode"
-                   if "undefined" in found else
-                   "no robustness: the episode diverged" if found["robustness"] is None else
-                   f"{'holds' if found['satisfied'] else 'BROKEN'}, robustness "
-                   f"{found['robustness']:+.4g}")
-        rows.append((f"requirement {name}", f"{verdict}  ({found['formula']})"))
+    rows += _requirement_rows(data)
     if twin and twin["max_state_difference"] is None:
         rows.append(("twin (MuJoCo - analytic)", "none: a diverged state differs from anything"))
     elif twin:
@@ -99,6 +93,19 @@ def summary_text(result: Run, data: dict) -> str:
     head = (f"{scenario.name}: {scenario.controller} on {sim.plant} ({physics}), {wind}, "
             f"{data['steps']} control steps, {duration:.1f} s")
     return "\n".join([head] + [f"  {k:<{width}}  {v}" for k, v in rows])
+
+
+def _requirement_rows(data: dict) -> list[tuple[str, str]]:
+    """One row per requirement of the run JSON: holds or BROKEN, its robustness, its formula."""
+    rows = []
+    for name, found in data.get("requirements", {}).items():
+        verdict = (f"no robustness: the formula is {found['undefined']} on this episode"
+                   if "undefined" in found else
+                   "no robustness: the episode diverged" if found["robustness"] is None else
+                   f"{'holds' if found['satisfied'] else 'BROKEN'}, robustness "
+                   f"{found['robustness']:+.4g}")
+        rows.append((f"requirement {name}", f"{verdict}  ({found['formula']})"))
+    return rows
 
 
 def conformance_text(found: dict) -> str:
@@ -131,11 +138,15 @@ def comparison_table(runs: list[Run], reports: list[dict]) -> str:
         ("solver failures", lambda r: str(r["solver_failures"])),
         ("model residual max", lambda r: _number(r["model_residual"]["max"], ".3g")),
     ]
-    names = dict.fromkeys(n for r in reports for n in r.get("requirements", {}))
-    rows += [(f"requirement {name}", lambda r, name=name: _robustness(
-        r.get("requirements", {}).get(name))) for name in names]
+    rows += _requirement_cells(reports)
     header = [f"seed {runs[0].seed}"] + [r.scenario.name for r in runs]
     return text_table([header] + [[label] + [fn(r) for r in reports] for label, fn in rows])
+
+
+def _requirement_cells(reports: list[dict]) -> list:
+    names = dict.fromkeys(n for r in reports for n in r.get("requirements", {}))
+    return [(f"requirement {name}", lambda r, name=name: _robustness(
+        r.get("requirements", {}).get(name))) for name in names]
 
 
 def _robustness(found: dict | None) -> str:
@@ -205,6 +216,7 @@ def robot_summary_text(result: Run, data: dict) -> str:
          else f"max {data['model_residual']['max']:.3g}, rms {data['model_residual']['rms']:.3g}"
               f" (physics minus the planning model's RK4 step over each hold)"),
         ("conformance", conformance_text(data["conformance"])),
+        *_requirement_rows(data),
     ]
     width = max(len(r[0]) for r in rows)
     head = (f"{scenario.name}: {scenario.controller} on {scenario.robot} ({sim.plant}, "
@@ -226,6 +238,7 @@ def robot_comparison_table(runs: list[Run], reports: list[dict]) -> str:
         ("median solve [ms]", lambda r: _ms(r["solve_ms"]["median"]).removesuffix(" ms")),
         ("solver failures", lambda r: str(r["solver_failures"])),
         ("model residual max", lambda r: _number(r["model_residual"]["max"], ".3g")),
+        *_requirement_cells(reports),
     ]
     header = [f"seed {runs[0].seed}"] + [r.scenario.name for r in runs]
     return text_table([header] + [[label] + [fn(r) for r in reports] for label, fn in rows])

@@ -1,8 +1,13 @@
 """An episode's signals at physics rate, the requirements that ship with the scenarios, and
-the run JSON's `requirements`."""
+the run JSON's `requirements`.
+
+The point mass's signals are its own (px, py, ux, unorm, a_max, ...: `signals`); every other
+robot's are derived from its definition (harness.robots.Robot: `robot_signals`), named by its
+state, control and disturbance channels."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -48,6 +53,138 @@ def signals(episode, task, *, mass: float) -> dict[str, np.ndarray]:
     }
 
 
+def _robot(scenario):
+    """The scenario's robot definition, or None for the point mass (whose signals and shipped
+    requirements are its own, held bit for bit)."""
+    from harness import robots
+
+    return None if scenario.robot == robots.DEFAULT else robots.get(scenario.robot)
+
+
+def _velocity(robot) -> list[int]:
+    """The state indices of the position's velocity: the state is the joints' qpos then their
+    qvel (one each), so the qvel of position i is state len(joints) + i."""
+    return [len(robot.joints) + i for i in robot.position]
+
+
+def robot_signal_units(robot) -> tuple[tuple[str, str], ...]:
+    """(name, unit) of every signal of a robot other than the point mass, in the order an
+    unknown signal's message lists them.
+
+    Raises:
+      RequirementError: two signals of the robot would take one name (a channel named as a
+        derived signal: `dist`, `fuel`, ...).
+    """
+    from harness.robots import Box
+
+    position_unit = robot.states[robot.position[0]].unit
+    control_unit = robot.controls[0].unit
+    out = [("t", "s"), *((c.name, c.unit) for c in robot.states),
+           *((c.name, c.unit) for c in robot.controls), ("dist", position_unit)]
+    if robot.drawing.heading is not None:
+        out.append(("heading_error", "rad"))
+    out += [("speed", robot.states[_velocity(robot)[0]].unit), ("fuel", f"{control_unit} s"),
+            ("u_max", control_unit), ("u_min", control_unit)]
+    if isinstance(robot.control_set, Box):
+        out += [("u_high", control_unit), ("u_low", control_unit)]
+    else:
+        out += [("unorm", control_unit), ("u_radius", control_unit)]
+    out += [(f"wind_{c.name}", c.unit) for c in robot.disturbances]
+    names = [name for name, _ in out]
+    repeated = sorted({n for n in names if names.count(n) > 1})
+    if repeated:
+        raise RequirementError(f"robot {robot.name}: two of its signals are named "
+                               f"{repeated[0]!r} (a channel takes the name of another channel "
+                               f"or of a derived signal); rename the channel")
+    return tuple(out)
+
+
+def signal_units(scenario) -> tuple[tuple[str, str], ...] | None:
+    """(name, unit) of the scenario's robot's signals; None for the point mass's (SIGNALS)."""
+    robot = _robot(scenario)
+    return None if robot is None else robot_signal_units(robot)
+
+
+@functools.lru_cache(maxsize=16)
+def _body_mass(path: str, body: str) -> float:
+    """The mass of the MJCF's body and its subtree [kg]: what the robot's plant multiplies a
+    force gust [m/s^2] by (harness.plants.mujoco_robot.RobotPlant.mass)."""
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_path(path)
+    return float(model.body_subtreemass[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY,
+                                                          body)])
+
+
+def _wrap(angle: np.ndarray) -> np.ndarray:
+    """An angle to (-pi, pi]."""
+    return np.pi - np.remainder(np.pi - angle, 2 * np.pi)
+
+
+def robot_signals(episode, scenario, robot=None) -> dict[str, np.ndarray]:
+    """The named signals of a robot other than the point mass at physics rate, (p + 1,) each,
+    from an Episode's arrays and the robot's definition (robot_signal_units names them).
+
+    Controls and the wind are held over each physics step as the runner applies them (the
+    kick of interval k over its steps, a force gust at its step); the last sample repeats the
+    last step's. fuel at sample i is the impulse spent before it, sum |u| h over steps < i
+    (0 at t = 0, the run's `fuel` at the end).
+    """
+    from harness.robots import Box
+
+    robot = robot or _robot(scenario)
+    task = scenario.task
+    states = episode.physics_states
+    n = len(states)
+    p = len(episode.physics_controls)
+    h = (episode.physics_times[1] - episode.physics_times[0] if n > 1
+         else scenario.sim.timestep)
+
+    def held(values: np.ndarray) -> np.ndarray:
+        out = np.zeros((n, values.shape[1]))
+        out[:p] = values[:p]
+        if p:
+            out[p:] = values[p - 1]
+        return out
+
+    controls = held(episode.physics_controls)
+    error = robot.goal_error(states, task.x_goal)
+    out = {"t": episode.physics_times}
+    out.update({c.name: states[:, i] for i, c in enumerate(robot.states)})
+    out.update({c.name: controls[:, i] for i, c in enumerate(robot.controls)})
+    out["dist"] = np.linalg.norm(error[:, list(robot.position)], axis=1)
+    if robot.drawing.heading is not None:
+        # goal_error wraps its angles; wrapped here too, for a robot whose goal_error does not.
+        out["heading_error"] = np.abs(_wrap(error[:, robot.drawing.heading]))
+    out["speed"] = np.linalg.norm(states[:, _velocity(robot)], axis=1)
+    out["fuel"] = np.concatenate([[0.0], np.cumsum(
+        np.abs(episode.physics_controls).sum(axis=1)) * h])
+    out["u_max"], out["u_min"] = controls.max(axis=1), controls.min(axis=1)
+    limits = robot.control_set
+    if isinstance(limits, Box):
+        out["u_high"], out["u_low"] = np.full(n, limits.high(task)), np.full(n, limits.low)
+    else:
+        out["unorm"] = np.linalg.norm(controls, axis=1)
+        out["u_radius"] = np.full(n, limits.radius(task))
+    weather = episode.weather
+    force = np.repeat(weather.kicks, episode.steps_per_interval, axis=0)[:p]
+    if weather.gust is not None:
+        # As the plant pushes it: mass * gust on the first two channels (F_x, F_y) at each step.
+        force = force.copy()
+        force[:, :2] += _body_mass(str(scenario.sim.model_path), robot.body) * weather.gust[:p]
+    force = held(force)
+    out.update({f"wind_{c.name}": force[:, i] for i, c in enumerate(robot.disturbances)})
+    return out
+
+
+def run_signals(run) -> dict[str, np.ndarray]:
+    """The signals of a Run's episode, of whichever robot it flew."""
+    scenario = run.scenario
+    if _robot(scenario) is None:
+        return signals(run.episode, scenario.task, mass=scenario.sim.mass)
+    return robot_signals(run.episode, scenario)
+
+
 def shipped(scenario) -> dict[str, str]:
     """The named requirements that ship with the scenarios, for this one's duration.
 
@@ -59,12 +196,44 @@ def shipped(scenario) -> dict[str, str]:
     """
     duration = scenario.n_intervals * scenario.task.dt
     start = max(0.0, duration - 1.0)
+    robot = _robot(scenario)
+    if robot is not None:
+        return _robot_shipped(robot, start, duration)
     return {
         # 1 + metrics.BOUND_RTOL, written out (metrics imports this module; a test holds it).
         "bound": "always (unorm <= 1.0000001 * a_max)",
         "arrives": f"always[{_seconds(start)},{_seconds(duration)}] (dist <= 0.5)",
         "wall": "always (py >= -1)",
     }
+
+
+def _robot_shipped(robot, start: float, duration: float) -> dict[str, str]:
+    """A robot's own: bound (its control set's limit at every physics step), for a Box
+    bound_low too (its lower limit: a one-way thruster never pulls), and arrives (inside
+    robot.arrives_radius of the goal position for the episode's last second).
+
+    A Box's limits allow what bound_violation_steps allows: a thrust counts as outside its box
+    beyond robot_metrics.BOX_ATOL (1e-9, absolute, in the control's units: the controllers
+    clip to the box and MuJoCo clamps ctrl, so only rounding is left). So `bound` and
+    `bound_low` both hold exactly when the episode has no box violation, and `bound`'s
+    robustness is the headroom u_high + BOX_ATOL - max u (the lower limit is its own
+    requirement: a thruster is idle at some step of nearly every episode, which would pin a
+    joint robustness at BOX_ATOL). A relative 1e-7 like the norm ball's (metrics.BOUND_RTOL,
+    for a solver's point on the cone) would pass 1.5e-7 N over the free-flyer's 1.5 N, which
+    the metric counts. A NormBall takes the point mass's relative 1 + BOUND_RTOL.
+    """
+    from harness.robot_metrics import BOX_ATOL
+    from harness.robots import Box
+
+    if isinstance(robot.control_set, Box):
+        tolerance = repr(BOX_ATOL)  # 1e-09: the shortest text of the same float
+        limits = {"bound": f"always (u_max <= u_high + {tolerance})",
+                  "bound_low": f"always (u_min >= u_low - {tolerance})"}
+    else:
+        limits = {"bound": "always (unorm <= 1.0000001 * u_radius)"}
+    return {**limits,
+            "arrives": f"always[{_seconds(start)},{_seconds(duration)}] "
+                       f"(dist <= {robot.arrives_radius:g})"}
 
 
 def _not_shipped(label: str, name: str, formula: str, scenario) -> None:
@@ -128,8 +297,12 @@ def compile_all(scenario) -> tuple[Compiled, ...]:
 
     n_samples = scenario.n_intervals * steps_per_interval(scenario.task.dt,
                                                          scenario.sim.timestep) + 1
+    if not scenario.requirements:
+        return ()
+    units = signal_units(scenario)
+    robot = None if units is None else scenario.robot
     return tuple(compile_requirement(name, formula, timestep=scenario.sim.timestep,
-                                     n_samples=n_samples)
+                                     n_samples=n_samples, signals=units, robot=robot)
                  for name, formula in scenario.requirements)
 
 
@@ -149,7 +322,7 @@ def report(run) -> dict:
     if episode.divergence is not None:
         return {c.name: {"formula": c.formula, "robustness": None, "satisfied": False}
                 for c in compiled}
-    values = signals(episode, run.scenario.task, mass=run.scenario.sim.mass)
+    values = run_signals(run)
     out = {}
     for c in compiled:
         rho = robustness(c, values)

@@ -103,9 +103,16 @@ class Compiled:
 
 
 @functools.lru_cache(maxsize=256)
-def compile_requirement(name: str, formula: str, *, timestep: float,
-                        n_samples: int) -> Compiled:
+def compile_requirement(name: str, formula: str, *, timestep: float, n_samples: int,
+                        signals: tuple[tuple[str, str], ...] | None = None,
+                        robot: str | None = None) -> Compiled:
     """Parse and check one requirement for episodes of `n_samples` physics samples.
+
+    Args:
+      signals: (name, unit) of every signal the episode has, in the order an unknown
+        signal's message lists them; None: the point mass's (SIGNALS).
+      robot: whose signals they are, for that message (None: the point mass's, said as
+        before robots had signals of their own).
 
     Raises:
       RequirementError: a syntax error (with its position), an unknown signal, an operator
@@ -119,8 +126,9 @@ def compile_requirement(name: str, formula: str, *, timestep: float,
     if not formula.strip():
         raise RequirementError(f"{label}: the formula is empty")
     _refuse_stray_characters(label, formula)
-    tree = _rtamt_tree(label, formula)
-    root = _convert(tree, label, formula, timestep)
+    known = _Known(dict(SIGNALS if signals is None else signals), robot)
+    tree = _rtamt_tree(label, formula, known)
+    root = _convert(tree, label, formula, timestep, known)
     _proposition(root, label, formula, "the formula")
     lookahead = _lookahead(root)
     duration = (n_samples - 1) * timestep
@@ -129,16 +137,25 @@ def compile_requirement(name: str, formula: str, *, timestep: float,
                                f"beyond the episode's {duration:g} s (steps x dt); shorten them "
                                f"or run longer")
     return Compiled(name=name, formula=formula, root=root, timestep=timestep,
-                    lookahead=lookahead, warning=_units_warning(label, root))
+                    lookahead=lookahead, warning=_units_warning(label, root, known.units))
 
 
-def _rtamt_tree(label: str, formula: str):
+@dataclass(frozen=True)
+class _Known:
+    """The signals a formula may read: name -> unit, and whose they are (None: the point
+    mass's)."""
+
+    units: dict
+    robot: str | None = None
+
+
+def _rtamt_tree(label: str, formula: str, known: _Known):
     import logging
 
     import rtamt
 
     spec = rtamt.StlDiscreteTimeSpecification()
-    for signal in SIGNALS:
+    for signal in known.units:
         spec.declare_var(signal, "float")
     spec.spec = formula
     # rtamt logs an undeclared variable as a warning before it fails: we name it ourselves.
@@ -148,7 +165,7 @@ def _rtamt_tree(label: str, formula: str):
     try:
         spec.parse()
     except Exception as error:  # rtamt raises its own exception types, and KeyError
-        raise RequirementError(_syntax_message(label, formula, error)) from None
+        raise RequirementError(_syntax_message(label, formula, error, known)) from None
     finally:
         logger.setLevel(level)
     return spec.ast.specs[0]
@@ -224,16 +241,16 @@ def _said(node) -> str:
     return f"a formula ({getattr(node, 'op', 'until')})"
 
 
-def _syntax_message(label: str, formula: str, error: Exception) -> str:
+def _syntax_message(label: str, formula: str, error: Exception, known: _Known) -> str:
     text = " ".join(str(error).split())
     found = re.search(r"(\d+):(\d+): Syntax ERROR, (.*?)( expecting .*)?$", text)
     if found:
         column = int(found.group(2))
         return (f"{label}: syntax error at position {column + 1} of {formula!r}: "
                 f"{found.group(3)}")
-    unknown = _unknown_signal(formula)
+    unknown = _unknown_signal(formula, known)
     if unknown is not None:
-        return _unknown_message(label, formula, *unknown)
+        return _unknown_message(label, formula, *unknown, known)
     return f"{label}: cannot parse {formula!r}: {text}"
 
 
@@ -243,16 +260,18 @@ _KEYWORDS = {"always", "eventually", "until", "and", "or", "not", "implies", "if
              "once", "historically", "since", "next", "prev", "rise", "fall", "precedes"}
 
 
-def _unknown_signal(formula: str) -> tuple[str, int] | None:
+def _unknown_signal(formula: str, known: _Known) -> tuple[str, int] | None:
     for match in _WORD.finditer(formula):
-        if match.group() not in SIGNALS and match.group() not in _KEYWORDS:
+        if match.group() not in known.units and match.group() not in _KEYWORDS:
             return match.group(), match.start()
     return None
 
 
-def _unknown_message(label: str, formula: str, word: str, position: int) -> str:
+def _unknown_message(label: str, formula: str, word: str, position: int,
+                     known: _Known) -> str:
+    whose = "signals" if known.robot is None else f"robot {known.robot}'s signals"
     return (f"{label}: unknown signal {word!r} at position {position + 1} of {formula!r}; "
-            f"signals: {', '.join(SIGNALS)}")
+            f"{whose}: {', '.join(known.units)}")
 
 
 _COMPARE = {"LESS": "<", "LEQ": "<=", "GREATER": ">", "GEQ": ">=", "EQUAL": "==", "NEQ": "!="}
@@ -261,18 +280,19 @@ _ARITH = {"Addition": "+", "Subtraction": "-", "Multiplication": "*", "Division"
 _LOGIC = {"Neg": "not", "Conjunction": "and", "Disjunction": "or", "Implies": "implies"}
 
 
-def _convert(node, label: str, formula: str, timestep: float):
+def _convert(node, label: str, formula: str, timestep: float, known: _Known):
     kind = type(node).__name__
     children = list(node.children)
 
     def down(child):
-        return _convert(child, label, formula, timestep)
+        return _convert(child, label, formula, timestep, known)
 
     if kind == "Variable":
-        if node.var not in SIGNALS:
+        if node.var not in known.units:
             position = re.search(rf"\b{re.escape(node.var)}\b", formula)
             raise RequirementError(_unknown_message(label, formula, node.var,
-                                                    position.start() if position else 0))
+                                                    position.start() if position else 0,
+                                                    known))
         return Signal(node.var)
     if kind == "Constant":
         return Const(float(node.val))
@@ -338,13 +358,13 @@ def _lookahead(node) -> int:
     return (node.hi or node.lo) + max(_lookahead(node.left), _lookahead(node.right))
 
 
-def _unit(node) -> str | None:
+def _unit(node, signals: dict) -> str | None:
     """The unit of an expression (None: a bare number, which takes its neighbour's)."""
     if isinstance(node, Signal):
-        return SIGNALS[node.name]
+        return signals[node.name]
     if isinstance(node, Const):
         return None
-    units = [_unit(a) for a in node.args]
+    units = [_unit(a, signals) for a in node.args]
     if node.op in ("+", "-"):
         known = {u for u in units if u is not None}
         return known.pop() if len(known) == 1 else ("mixed" if known else None)
@@ -358,20 +378,21 @@ def _unit(node) -> str | None:
     return f"{node.op}({', '.join(known)})"
 
 
-def _margins(node) -> set[str]:
+def _margins(node, signals: dict) -> set[str]:
     """The units of the margins a formula's min/max compare."""
     if isinstance(node, Compare):
-        units = {u for u in (_unit(node.left), _unit(node.right)) if u is not None}
+        units = {u for u in (_unit(node.left, signals), _unit(node.right, signals))
+                 if u is not None}
         return {units.pop() if len(units) == 1 else "mixed"} if units else set()
     if isinstance(node, Logic):
-        return set().union(*(_margins(a) for a in node.args))
+        return set().union(*(_margins(a, signals) for a in node.args))
     if isinstance(node, Temporal):
-        return _margins(node.arg)
-    return _margins(node.left) | _margins(node.right)
+        return _margins(node.arg, signals)
+    return _margins(node.left, signals) | _margins(node.right, signals)
 
 
-def _units_warning(label: str, root) -> str | None:
-    units = sorted(_margins(root))
+def _units_warning(label: str, root, signals: dict) -> str | None:
+    units = sorted(_margins(root, signals))
     if len(units) > 1:
         # The example in the formula's own units (it said m and m/s whatever they were).
         return (f"{label} combines margins in {', '.join(units)}: its robustness compares them "

@@ -152,6 +152,9 @@ class Robot:
         T_z = 0..5) each disturbance channel pushes, held as a constant wrench over its
         control interval (harness.plants.mujoco_robot); None for the point mass, whose kicks
         are velocity changes its own plant turns into a force (harness.plants.mujoco).
+      arrives_radius: the radius [m, the position's unit] of its shipped `arrives`
+        requirement: inside it around the goal position for the episode's last second
+        (harness.requirements.shipped; the point mass's is the seed's 0.5 m).
     """
 
     name: str
@@ -174,6 +177,7 @@ class Robot:
     planner: Callable[[Any], Any] | None = None
     scenarios: Mapping[str, Callable[[], Any]] = field(default_factory=dict)
     default_controller: str = "mpc"
+    arrives_radius: float = 0.1
 
     def __post_init__(self):
         if 2 * len(self.joints) != len(self.states):

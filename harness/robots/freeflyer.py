@@ -95,4 +95,10 @@ FREEFLYER = Robot(
                     thruster_positions=tuple(map(tuple, _ROBOT.positions.tolist())),
                     thruster_directions=tuple(map(tuple, _ROBOT.directions.tolist()))),
     wrench_columns=(0, 1, 5),  # F_x, F_y and the torque about z
+    # The shipped `arrives` (inside this for the last second): the suite's 5 cm that the MPC
+    # holds in the wind. Measured (MuJoCo, seeds 0-7 of ff-wind): the MPC's largest distance
+    # in the last second 12-20 mm (the plan still turning there; final errors median 3.2 mm,
+    # p90 7.3 mm over 200 seeds), so it holds with 2.5x room; the PD's final p90 is 63 mm
+    # (seed 4: 58 mm), which it breaks on some seeds; open loop's 1.2 m median on nearly all.
+    arrives_radius=0.05,
 )

@@ -83,6 +83,3 @@ def check_robot(scenario) -> None:
     if scenario.sensor.noisy:
         raise ValueError(f"sensor.noise_std is the point mass's [px, py, vx, vy]; robot {robot} "
                          f"measures its state exactly (leave it at 0)")
-    if scenario.requirements:
-        raise ValueError(f"requirements are not available for robot {robot} yet (its signals "
-                         f"are not wired into harness.requirements)")

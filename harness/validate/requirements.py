@@ -45,9 +45,7 @@ def _requirements(path: Path, raw: Any) -> dict[str, Requirement]:
                              f"a digit), got {name!r}")
         if name in out:
             raise SuiteError(f"{label}: field 'name': the name is used twice")
-        from harness.requirements import shipped
-
-        known = shipped(scenarios.get("mpc-wind"))  # the names, whatever the scenario
+        known = _shipped_names()
         if name in known:
             raise SuiteError(f"{label}: field 'name': {name!r} is a shipped requirement's "
                              f"({known[name]}); give yours another name, or drop the table to "
@@ -61,6 +59,15 @@ def _requirements(path: Path, raw: Any) -> dict[str, Requirement]:
             raise SuiteError(f"{label}: field 'description': expected text")
         out[name] = Requirement(name, formula.strip(), description)
     return out
+
+
+def _shipped_names() -> dict[str, str]:
+    """Every shipped requirement's name, whatever the scenario (its formula for the message):
+    the point mass's (bound, arrives, wall) and a Box robot's (bound_low besides), which a
+    suite's table may not take: it would replace the shipped one on that robot's checks."""
+    from harness.requirements import shipped
+
+    return {**shipped(scenarios.get("ff-nominal")), **shipped(scenarios.get("mpc-wind"))}
 
 
 def _formula_problem(name: str, formula: str, scenario: str, sim: str,
@@ -79,11 +86,18 @@ def _formula_problem(name: str, formula: str, scenario: str, sim: str,
 
 
 def _check_unused(path: Path, requirements: dict[str, Requirement], checks) -> None:
+    """A table no check uses is still checked: on the scenario of each of the suite's robots
+    (the first check of each; the point mass's mpc-wind in a suite without checks), and
+    refused when it fits none of them (the problem said for the first)."""
     used = {c.requirement for c in checks}
+    where = {}
+    for check in checks:
+        where.setdefault(scenarios.get(check.scenario).robot, (check.scenario, check.sim))
     for requirement in requirements.values():
         if requirement.name not in used:
-            problem = _formula_problem(requirement.name, requirement.formula, "mpc-wind",
-                                       "analytic")
+            problems = [_formula_problem(requirement.name, requirement.formula, scenario, sim)
+                        for scenario, sim in where.values() or [("mpc-wind", "analytic")]]
+            problem = None if None in problems else problems[0]
             if problem is not None:
                 raise SuiteError(f"suite {path}: requirement {requirement.name!r}: field "
                                  f"'formula': {problem}")

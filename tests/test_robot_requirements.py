@@ -38,8 +38,9 @@ REQUIRES = [
     "spent=eventually[20,20] (fuel >= 0)",
     "spent_half=eventually[10,10] (fuel >= 0)",
     "x_at_10=eventually[10,10] (x >= -100)",
-    "t3_at_5=eventually[5,5] (t3 >= -100)",
+    "t2_at_5=eventually[5,5] (t2 >= -100)",
     "gust_at_5=eventually[5,5] (wind_Fx >= -100)",
+    "gust_before_5=eventually[4.999,4.999] (wind_Fx >= -100)",
     "torque_at_5=eventually[5,5] (wind_torque >= -100)",
     "bound", "bound_low", "arrives",
 ]
@@ -105,9 +106,9 @@ def test_fuel_is_the_impulse_spent_before_each_sample(flown):
 def test_thrusts_are_the_actuators_held_over_each_step(flown):
     run, data = flown
     thrusts = run.episode.physics_controls
-    # At t = 5 s the control of step 5 000, the first of interval 50 (not interval 49's).
-    assert _rho(data, "t3_at_5") == pytest.approx(thrusts[5000, 3] + 100, abs=1e-12)
-    assert thrusts[5000, 3] != thrusts[4999, 3]
+    # At t = 5 s the thrust of step 5 000, where the plan switches t2 from 0.048 N to ~0.
+    assert _rho(data, "t2_at_5") == pytest.approx(thrusts[5000, 2] + 100, abs=1e-12)
+    assert abs(thrusts[5000, 2] - thrusts[4999, 2]) > 0.04
     f_max = run.scenario.task.robot.f_max
     assert _rho(data, "bound") == pytest.approx(f_max + BOX_ATOL - thrusts.max(), abs=1e-15)
     assert _rho(data, "bound_low") == pytest.approx(thrusts.min() + BOX_ATOL, abs=1e-15)
@@ -119,9 +120,13 @@ def test_the_wind_is_the_kick_held_over_its_interval_plus_the_gust(flown):
     weather = run.episode.weather
     assert weather.gust is not None
     mass = run.scenario.task.robot.mass  # 15 kg: the robot's figures, not the MJCF's
-    # t = 5 s: step 5 000, in control interval 50 (100 steps of 1 ms each).
+    # t = 5 s: step 5 000, the first of control interval 50 (100 steps of 1 ms each); the
+    # step before it is the last of interval 49, whose kick differs.
     force = weather.kicks[50, 0] + mass * weather.gust[5000, 0]
-    assert _rho(data, "gust_at_5") == pytest.approx(force + 100, abs=1e-9)
+    assert _rho(data, "gust_at_5") == pytest.approx(force + 100, abs=1e-12)
+    before = weather.kicks[49, 0] + mass * weather.gust[4999, 0]
+    assert _rho(data, "gust_before_5") == pytest.approx(before + 100, abs=1e-12)
+    assert abs(weather.kicks[50, 0] - weather.kicks[49, 0]) > 0.01
     assert _rho(data, "torque_at_5") == pytest.approx(weather.kicks[50, 2] + 100, abs=1e-12)
 
 

@@ -182,4 +182,4 @@ def test_campaign_and_validate_from_the_command_line(tmp_path):
     validated = _subprocess(where, "validate", "thrusterbot/suite.toml", "--seeds", "4",
                             "--fixed", "--quiet")
     assert validated.returncode == 0, validated.stderr
-    assert "pd: 3 passed, 0 failed" in validated.stdout
+    assert "pd: 4 passed, 0 failed" in validated.stdout

@@ -320,9 +320,17 @@ def _log_requirements(recording: rr.RecordingStream, run: Run, root: str,
     episode, task = run.episode, run.scenario.task
     if episode.divergence is not None:
         return  # no robustness for a blown-up state (the JSON says null)
-    values = requirements.signals(episode, task, mass=run.scenario.sim.mass)
-    low, high = episode.physics_states[:, :2].min(axis=0), episode.physics_states[:, :2].max(
-        axis=0)
+    values = requirements.run_signals(run)
+    if run.scenario.robot == "point-mass":
+        position, walls = [0, 1], ("px", "py")
+    else:  # another robot: its position states, by their names
+        from harness import robots
+
+        robot = robots.get(run.scenario.robot)
+        position = list(robot.position)
+        walls = tuple(robot.states[i].name for i in position)
+    plane = episode.physics_states[:, position]
+    low, high = plane.min(axis=0), plane.max(axis=0)
     span = max(float(np.max(high - low)), 1.0)
     for compiled in requirements.compile_all(run.scenario):
         series = {"robustness": requirements.evaluate(compiled, values)}
@@ -339,16 +347,16 @@ def _log_requirements(recording: rr.RecordingStream, run: Run, root: str,
             label = (f"{compiled.name}: robustness of {compiled.formula}" if what == "robustness"
                      else f"{compiled.name}: margin of the body at t")
             recording.log(path, rr.SeriesLines(names=label), static=True)
-        for i, (kind, value) in enumerate(requirements.drawable(compiled.root)):
+        for i, (kind, value) in enumerate(requirements.drawable(compiled.root, walls)):
             path = f"{root}/world/requirements/{compiled.name}/{i}"
             if kind == "ball":
-                circle = task.x_goal[:2] + value * np.column_stack(
+                circle = task.x_goal[position] + value * np.column_stack(
                     [np.cos(np.linspace(0, 2 * np.pi, 97)), np.sin(np.linspace(0, 2 * np.pi, 97))])
                 recording.log(path, rr.LineStrips2D([circle], colors=REQUIREMENT, radii=0.015),
                               static=True)
             else:
                 ends = np.array([low - span, high + span])
-                line = ([[value, ends[0, 1]], [value, ends[1, 1]]] if kind == "px"
+                line = ([[value, ends[0, 1]], [value, ends[1, 1]]] if kind == walls[0]
                         else [[ends[0, 0], value], [ends[1, 0], value]])
                 recording.log(path, rr.LineStrips2D([line], colors=REQUIREMENT, radii=0.02,
                                                     labels=f"{compiled.name}"), static=True)

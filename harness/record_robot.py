@@ -20,6 +20,7 @@ from harness.record_entities import (
     PLANNED,
     _horizons,
     _log_path,
+    _log_requirements,
     _log_solve_times,
     _log_world_frame,
     _root,
@@ -60,6 +61,8 @@ def log_run(recording: rr.RecordingStream, run: Run, *, prefix: str = "") -> Non
         recording.log(f"{root}/world/horizon",
                       rr.LineStrips2D.from_fields(colors=HORIZON, radii=0.01), static=True)
     _log_series(recording, run, root, times)
+    if run.scenario.requirements:
+        _log_requirements(recording, run, root, times.physics)
     _log_solve_times(recording, run, root, times)
 
 
@@ -183,4 +186,6 @@ def views(run: Run, prefix: str, bounds: rrb.VisualBounds2D, *, compact: bool) -
                                origin=f"{base}/wind"),
             rrb.TimeSeriesView(name="model residual per hold", origin=f"{base}/residual"),
             rrb.TimeSeriesView(name="controller call and solve time [ms]",
-                               origin=f"{base}/solve")]
+                               origin=f"{base}/solve")] + (
+        [rrb.TimeSeriesView(name="requirements: robustness over time (< 0: broken)",
+                            origin=f"{base}/requirements")] if run.scenario.requirements else [])

@@ -295,3 +295,28 @@ def test_a_suite_requirement_with_an_unknown_signal_names_the_robots(tmp_path):
     path.write_text(SUITE.replace('name = "spare"', 'name = "bound_low"'))
     with pytest.raises(SuiteError, match="'bound_low' is a shipped requirement's"):
         load_suite(path)
+
+
+def test_the_recording_draws_a_robots_requirements(flown, tmp_path):
+    """The robot's recording has the requirements panel: the robustness trace the evaluator
+    computes from the run's signals, and a wall on its position state `x` in the 2-D view."""
+    from test_record import column, read
+
+    from harness.record import write_recording
+    from harness.requirements import evaluate, run_signals
+
+    run, _ = flown
+    walled = dataclasses.replace(run, scenario=scenarios.with_requirements(
+        run.scenario, ["left=always (x >= -1.2)"]))
+    path = write_recording(tmp_path / "ff.rrd", [walled])
+    entities = read(path)[0]
+    logged = np.concatenate(column(entities["/requirements/theta_cap/robustness"],
+                                   "Scalars:scalars"))
+    (theta_cap,) = [c for c in compile_all(walled.scenario) if c.name == "theta_cap"]
+    expected = evaluate(theta_cap, run_signals(walled))
+    np.testing.assert_allclose(logged, expected, atol=1e-12)
+    (static,) = [c.to_record_batch() for c in entities["/world/requirements/left/0"]
+                 if not c.timeline_names]
+    wall = np.asarray(static.column("LineStrips2D:strips").to_pylist()[0][0])
+    np.testing.assert_allclose(wall[:, 0], -1.2, rtol=1e-7)  # at x = -1.2 (float32), along y
+    assert "/world/requirements/arrives/0" in entities  # its 5 cm ball

@@ -34,7 +34,11 @@ from harness.requirements.episode import (
     parse_require,
     report,
     requirement_of,
+    robot_signal_units,
+    robot_signals,
+    run_signals,
     shipped,
+    signal_units,
     signals,
     warnings,
 )
@@ -59,4 +63,5 @@ __all__ = ["METRIC", "NAME", "SIGNALS", "Arith", "Compare", "Compiled", "Const",
            "RequirementError", "Signal", "Temporal", "Until", "column", "compile_all",
            "requirement_of",
            "compile_requirement", "drawable", "evaluate", "parse_require", "report",
-           "robustness", "shipped", "signals", "warnings"]
+           "robot_signal_units", "robot_signals", "robustness", "run_signals", "shipped",
+           "signal_units", "signals", "warnings"]

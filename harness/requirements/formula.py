@@ -401,9 +401,10 @@ def _units_warning(label: str, root, signals: dict) -> str | None:
 
 
 
-def drawable(node) -> list[tuple[str, float]]:
-    """What a 2-D view can draw of a formula: ("ball", r) for `dist <= r` (or `<`), ("px", c)
-    and ("py", c) for a position against a number (a wall)."""
+def drawable(node, walls: tuple[str, str] = ("px", "py")) -> list[tuple[str, float]]:
+    """What a 2-D view can draw of a formula: ("ball", r) for `dist <= r` (or `<`), and
+    (walls[i], c) for the position signal walls[i] against a number (a wall); walls are the
+    robot's position signals (the point mass's px, py; another robot's state names)."""
     if isinstance(node, Compare):
         sides = (node.left, node.right)
         names = [s.name for s in sides if isinstance(s, Signal)]
@@ -411,10 +412,10 @@ def drawable(node) -> list[tuple[str, float]]:
         if len(names) == 1 and len(numbers) == 1:
             if names[0] == "dist" and node.op in ("<", "<=") and isinstance(node.left, Signal):
                 return [("ball", numbers[0])]
-            if names[0] in ("px", "py"):
+            if names[0] in walls:
                 return [(names[0], numbers[0])]
         return []
     children = (node.args if isinstance(node, Logic) else (node.arg,)
                 if isinstance(node, Temporal) else (node.left, node.right)
                 if isinstance(node, Until) else ())
-    return [found for child in children for found in drawable(child)]
+    return [found for child in children for found in drawable(child, walls)]

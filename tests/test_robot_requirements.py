@@ -13,10 +13,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from test_own_robot import _install  # the example installed as a package
 
 from harness import metrics, robots, scenarios
 from harness.cli import main
@@ -24,9 +24,6 @@ from harness.experiment import run_scenario
 from harness.requirements import RequirementError, compile_all, shipped
 from harness.requirements.episode import robot_signals
 from harness.robot_metrics import BOX_ATOL
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_own_robot import _install  # noqa: E402  (the example installed as a package)
 
 SEED = 4
 H = 1e-3  # s: the free-flyer's physics step (sim.timestep)
@@ -320,3 +317,21 @@ def test_the_recording_draws_a_robots_requirements(flown, tmp_path):
     wall = np.asarray(static.column("LineStrips2D:strips").to_pylist()[0][0])
     np.testing.assert_allclose(wall[:, 0], -1.2, rtol=1e-7)  # at x = -1.2 (float32), along y
     assert "/world/requirements/arrives/0" in entities  # its 5 cm ball
+
+
+def test_a_norm_ball_robot_has_its_norm_and_radius(flown):
+    """A robot of another package may bound its controls by a norm ball: its signals are the
+    norm and the radius in place of a box's limits, and its `bound` is the point mass's."""
+    from harness.requirements.episode import _robot_shipped, robot_signal_units
+    from harness.robots import NormBall
+
+    run, _ = flown
+    ball = dataclasses.replace(robots.FREEFLYER, control_set=NormBall("dt"))
+    names = [name for name, _ in robot_signal_units(ball)]
+    assert "unorm" in names and "u_radius" in names and "u_high" not in names
+    values = robot_signals(run.episode, run.scenario, ball)
+    thrusts = run.episode.physics_controls
+    np.testing.assert_allclose(values["unorm"][:-1], np.linalg.norm(thrusts, axis=1),
+                               rtol=1e-15)
+    assert np.all(values["u_radius"] == run.scenario.task.dt)
+    assert _robot_shipped(ball, 19.0, 20.0)["bound"] == "always (unorm <= 1.0000001 * u_radius)"

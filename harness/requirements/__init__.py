@@ -24,7 +24,9 @@ controller calls, which control-rate samples would miss.
 Modules:
   formula   the tree, rtamt's parse, the checks (signals, intervals, horizon, units)
   evaluate  robustness traces: sliding min/max, a compiled `until`
-  episode   an Episode's signals, the shipped requirements, --require specs, the run JSON
+  episode   an Episode's signals (the point mass's own; every other robot's from its
+            definition: its channels by name, dist, heading_error, fuel, u_max, wind_<channel>),
+            the shipped requirements of each, --require specs, the run JSON
 """
 
 from harness.requirements.episode import (

@@ -24,7 +24,9 @@ controller calls, which control-rate samples would miss.
 Modules:
   formula   the tree, rtamt's parse, the checks (signals, intervals, horizon, units)
   evaluate  robustness traces: sliding min/max, a compiled `until`
-  episode   an Episode's signals, the shipped requirements, --require specs, the run JSON
+  episode   an Episode's signals (the point mass's own; every other robot's from its
+            definition: its channels by name, dist, heading_error, fuel, u_max, wind_<channel>),
+            the shipped requirements of each, --require specs, the run JSON
 """
 
 from harness.requirements.episode import (
@@ -34,7 +36,11 @@ from harness.requirements.episode import (
     parse_require,
     report,
     requirement_of,
+    robot_signal_units,
+    robot_signals,
+    run_signals,
     shipped,
+    signal_units,
     signals,
     warnings,
 )
@@ -59,4 +65,5 @@ __all__ = ["METRIC", "NAME", "SIGNALS", "Arith", "Compare", "Compiled", "Const",
            "RequirementError", "Signal", "Temporal", "Until", "column", "compile_all",
            "requirement_of",
            "compile_requirement", "drawable", "evaluate", "parse_require", "report",
-           "robustness", "shipped", "signals", "warnings"]
+           "robot_signal_units", "robot_signals", "robustness", "run_signals", "shipped",
+           "signal_units", "signals", "warnings"]

@@ -10,10 +10,7 @@ import numpy as np
 from harness import robots
 from harness.runner import Episode
 
-# A thrust counts as outside its box beyond this, in newtons: the controllers clip to the box
-# and MuJoCo clamps ctrl to ctrlrange, so anything past rounding (1e-12 N of a 1.5 N thrust)
-# would be a controller or plant that does not respect it.
-BOX_ATOL = 1e-9
+BOX_ATOL = robots.BOX_ATOL
 
 
 def summary(episode: Episode, task, robot: robots.Robot, stats) -> dict:

@@ -54,6 +54,35 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see {self.prog} --help)")
 
 
+def _add_searches(commands) -> None:
+    """falsify and estimate."""
+    falsify = commands.add_parser("falsify", help="search for the most likely failing wind "
+                                  "(least-norm disturbance z); exit 1 when one is found")
+    _add_search(falsify, budget=1000)
+    falsify.add_argument("--no-record", action="store_true",
+                         help="write no recording of the failing episode")
+    falsify.add_argument("--gradient", choices=("model", "fd"),
+                         help="model: each gradient one pass through the ideal model and the "
+                         "controller's du/dx (sensitivity()); fd: finite differences, one "
+                         "episode a direction (default: model where the plant is analytic "
+                         "and the controller gives du/dx, else fd)")
+    estimate = commands.add_parser("estimate", help="the probability of a (rare) failure "
+                                   "with its 95%% interval, by importance sampling, subset "
+                                   "sampling or Monte Carlo")
+    _add_search(estimate, budget=10_000)
+    estimate.add_argument("--method", choices=("ce", "subset", "mc"), default="ce",
+                          help="ce: cross-entropy importance sampling in the failure's "
+                          "subspace (default); subset: subset sampling; mc: plain Monte Carlo")
+    estimate.add_argument("--gradient", choices=("model", "fd"),
+                          help="how --method ce finds the failure's subspace: model: "
+                          "gradients from passes through the ideal model and the "
+                          "controller's du/dx, no episode; fd: finite differences, one episode "
+                          "a direction (default: model where the controller gives du/dx)")
+    estimate.add_argument("--level-size", type=int, metavar="N",
+                          help="episodes per level, from 100: ce's (default budget / 10, "
+                          "and 300 where the budget holds 5 such levels) or subset sampling's "
+                          "(default budget / 5)")
+
 
 def parser() -> argparse.ArgumentParser:
     top = _Parser(prog=PROG, description="Physics-backed validation of the free-flyer's "
@@ -102,32 +131,7 @@ def parser() -> argparse.ArgumentParser:
     check = commands.add_parser("check-model", help="is an MJCF plant the planning model? "
                                 "Linearise one control interval and compare with (A_d, B_d)")
     _add_check_model(check)
-    falsify = commands.add_parser("falsify", help="search for the most likely failing wind "
-                                  "(least-norm disturbance z); exit 1 when one is found")
-    _add_search(falsify, budget=1000)
-    falsify.add_argument("--no-record", action="store_true",
-                         help="write no recording of the failing episode")
-    falsify.add_argument("--gradient", choices=("model", "fd"),
-                         help="model: each gradient one pass through the ideal model and the "
-                         "controller's du/dx (sensitivity()); fd: finite differences, one "
-                         "episode a direction (default: model where the plant is analytic "
-                         "and the controller gives du/dx, else fd)")
-    estimate = commands.add_parser("estimate", help="the probability of a (rare) failure "
-                                   "with its 95%% interval, by importance sampling, subset "
-                                   "sampling or Monte Carlo")
-    _add_search(estimate, budget=10_000)
-    estimate.add_argument("--method", choices=("ce", "subset", "mc"), default="ce",
-                          help="ce: cross-entropy importance sampling in the failure's "
-                          "subspace (default); subset: subset sampling; mc: plain Monte Carlo")
-    estimate.add_argument("--gradient", choices=("model", "fd"),
-                          help="how --method ce finds the failure's subspace: model: "
-                          "gradients from passes through the ideal model and the "
-                          "controller's du/dx, no episode; fd: finite differences, one episode "
-                          "a direction (default: model where the controller gives du/dx)")
-    estimate.add_argument("--level-size", type=int, metavar="N",
-                          help="episodes per level, from 100: ce's (default budget / 10, "
-                          "and 300 where the budget holds 5 such levels) or subset sampling's "
-                          "(default budget / 5)")
+    _add_searches(commands)
     _add_tune(commands.add_parser("tune", help="optimise config keys (Optuna) against a "
                                   "campaign statistic or a suite's margins, then verify the "
                                   "best on held-out seeds, paired"))

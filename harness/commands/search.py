@@ -20,6 +20,8 @@ from pathlib import Path
 from harness import requirements, scenarios
 from harness.campaign import MAX_EPISODES, MAX_SEED
 from harness.commands.preamble import EXECUTOR_FLAGS, check_executor_options, refuse_inside
+from harness.commands.search_gradient import gradient_mode, subspace_mode
+from harness.commands.search_parts import PartFiles
 from harness.disturbance import fit_weather, layout, read_weather, write_weather
 from harness.errors import PROG, UsageError, flags_named
 from harness.files import check_writable, json_text, make_directory, write_text
@@ -71,45 +73,6 @@ def _prepared(configuration, budget: int, workers: int | None,
         return prepare(configuration.scenario)
     except TrajectoryError as error:
         raise ValueError(f"{configuration.label}: {error}") from None
-
-
-def _gradient(requested: str | None, setup, failure) -> str:
-    """--gradient as the search runs it: model where a model pass gives this search's
-    gradient (the ideal plant, a controller with sensitivity(), a differentiated metric), fd
-    otherwise (and on MuJoCo, where the twin's gradient guides only when asked for);
-    `--gradient model` where no model pass applies is refused, saying why and what is
-    accepted."""
-    from harness.search.gradient import METRICS, unsupported
-
-    if requested not in (None, "model", "fd"):
-        raise ValueError(f"--gradient must be model or fd, got {requested!r}")
-    scenario = setup.scenario
-    reason = unsupported(scenario, failure, setup.controller)
-    if requested == "model" and reason is not None:
-        raise ValueError(f"--gradient model: {reason}; it needs a controller with "
-                         f"sensitivity() (open-loop, tvlqr, mpc), no timing delay and --fails "
-                         f"on {', '.join(METRICS)} or a requirement without `until`: use "
-                         f"--gradient fd")
-    if requested is not None:
-        return requested
-    return "model" if reason is None and scenario.sim.plant == "analytic" else "fd"
-
-
-def _subspace_gradient(requested: str | None, setup, failure, method: str) -> str:
-    """estimate's --gradient: how cross entropy finds its subspace. Model passes wherever they
-    apply, on MuJoCo too (the twin's gradients: a subspace a little off costs variance, never
-    bias, since the importance weights are exact), else finite differences; `--gradient model`
-    where none applies is refused as falsify refuses it, and either with another --method."""
-    if requested is not None and method != "ce":
-        raise ValueError(f"--gradient is how --method ce finds its subspace; --method {method} "
-                         f"takes no gradient")
-    if requested is not None:
-        return _gradient(requested, setup, failure)
-    if method != "ce":
-        return "fd"
-    from harness.search.gradient import unsupported
-
-    return "model" if unsupported(setup.scenario, failure, setup.controller) is None else "fd"
 
 
 def _directory(out: str | None, kind: str, name: str, words: list[str]) -> Path:
@@ -178,7 +141,7 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
     scenario = configuration.scenario
     failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
     setup = _prepared(configuration, budget, workers, seed, worker_timeout, dask)
-    mode = _gradient(gradient, setup, failure)
+    mode = gradient_mode(gradient, setup, failure)
     _one_iteration(name, least_budget(scenario) if mode == "fd" else LEAST_GUIDED, budget, mode)
     replay = replay_words(name, overrides, sim=sim, controller=controller, requires=requires)
     words = [*replay, fails, budget, seed] + ([] if mode == "fd" else ["--gradient", mode])
@@ -322,7 +285,7 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
     scenario = configuration.scenario
     failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
     setup = _prepared(configuration, budget, workers, seed, worker_timeout, dask)
-    mode = _subspace_gradient(gradient, setup, failure, method)
+    mode = subspace_mode(gradient, setup, failure, method)
     least, why = least_budget(method, directions(space(scenario).layout).shape[1], mode)
     if budget < least:
         raise ValueError(f"--budget {budget} is too small for a trustworthy interval by "
@@ -367,18 +330,7 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
                 "model_passes": evaluator.model_passes,
                 "upper_bound": None if found.reached else found.probability,
                 "elapsed_s": elapsed}
-        if found.reached:
-            head = (f"  P = {found.probability:.3g}, 95 % interval [{found.ci[0]:.3g}, "
-                    f"{found.ci[1]:.3g}]" + ("" if found.cov is None else
-                                              f", coefficient of variation {found.cov:.2f}"))
-        elif budget - found.episodes >= MIN_LEVEL:  # it stopped, not for want of episodes
-            head = (f"  P < {found.probability:.3g} (not an estimate: the levels did not reach "
-                    f"the failure domain, and {budget - found.episodes} of --budget {budget} "
-                    f"episodes were left unspent, so a larger --budget alone would not help; "
-                    f"{found.failures_seen} failed)")
-        else:
-            head = (f"  P < {found.probability:.3g} (not an estimate: the levels the budget holds "
-                    f"did not reach the failure domain; raise --budget)")
+        head = _estimate_head(found, budget)
         # Only plain Monte Carlo draws by frequency: the other methods aim at the failures.
         aimed = "" if "plain Monte Carlo" in found.method else (
             " (drawn where failures are likely, not by frequency)")
@@ -392,34 +344,21 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
         return 0
 
 
-class PartFiles:
-    """A search's episodes as a Parquet dataset, a part file per batch written whole."""
+def _estimate_head(found, budget: int) -> str:
+    """The estimate's first line: P with its interval, or the bound it states and why."""
+    from harness.search.estimate import MIN_LEVEL
 
-    def __init__(self, directory: Path, on_write=None):
-        self.directory = make_directory(directory, label="--out", parents=True)
-        self.on_write = on_write  # called with the dataset's directory after each part
-        self.next = len(list(self.directory.glob("part-*.parquet")))
-        self.schema = None
-
-    def write(self, rows: list[dict]) -> None:
-        import pyarrow as pa
-        import pyarrow.parquet as pq
-
-        from harness.files import atomic_path
-
-        if not rows:
-            return
-        if self.schema is None:
-            fields = [pa.field("point", pa.int64()), pa.field("failed", pa.bool_())]
-            fields += [pa.field(k, pa.float64()) for k in rows[0]
-                       if k not in ("point", "failed")]
-            self.schema = pa.schema(fields)
-        table = pa.Table.from_pylist(rows, schema=self.schema)
-        with atomic_path(self.directory / f"part-{self.next:05d}.parquet") as tmp:
-            pq.write_table(table, tmp)
-        self.next += 1
-        if self.on_write is not None:
-            self.on_write(self.directory)
+    if found.reached:
+        return (f"  P = {found.probability:.3g}, 95 % interval [{found.ci[0]:.3g}, "
+                f"{found.ci[1]:.3g}]" + ("" if found.cov is None else
+                                          f", coefficient of variation {found.cov:.2f}"))
+    if budget - found.episodes >= MIN_LEVEL:  # it stopped, not for want of episodes
+        return (f"  P < {found.probability:.3g} (not an estimate: the levels did not reach "
+                f"the failure domain, and {budget - found.episodes} of --budget {budget} "
+                f"episodes were left unspent, so a larger --budget alone would not help; "
+                f"{found.failures_seen} failed)")
+    return (f"  P < {found.probability:.3g} (not an estimate: the levels the budget holds did "
+            f"not reach the failure domain; raise --budget)")
 
 
 def _number(value) -> str:

@@ -10,14 +10,10 @@ from harness.errors import flags_named
 from harness.files import check_writable, write_text
 from harness.parallel import WORKER_TIMEOUT
 from harness.seeds import count_problem
+from harness.validate.check import configuration_of, controllers_of
 from harness.validate.report import json_report, junit_xml, table_text
 from harness.validate.run import validate
-from harness.validate.suite import (
-    configuration_of,
-    controllers_of,
-    load_suite,
-    under_test_of,
-)
+from harness.validate.suite import load_suite, under_test_of
 
 # The library's parameters as this command's flags (harness.errors.ParameterError).
 FLAGS = {"seeds": "--seeds", "workers": "--workers", "dask": "--dask", "directory": "--out",

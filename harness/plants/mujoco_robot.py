@@ -11,6 +11,7 @@ bit.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import mujoco
@@ -53,6 +54,16 @@ def robot_indices(model: mujoco.MjModel, robot: Robot, path: str | Path
         raise ModelError(f"{path}: no body named {robot.body!r} ({need})")
     return (body, np.array([model.jnt_qposadr[j] for j in joints]),
             np.array([model.jnt_dofadr[j] for j in joints]), np.array(actuators))
+
+
+@functools.lru_cache(maxsize=16)
+def body_mass(path: str, body: str) -> float:
+    """The mass of the MJCF's body and its subtree [kg]: what RobotPlant multiplies a force
+    gust [m/s^2] by (RobotPlant.mass), read without building a plant (a requirement's wind
+    signal of a finished episode)."""
+    model = mujoco.MjModel.from_xml_path(path)
+    return float(model.body_subtreemass[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY,
+                                                          body)])
 
 
 class RobotPlant:

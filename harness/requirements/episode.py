@@ -7,7 +7,6 @@ state, control and disturbance channels."""
 
 from __future__ import annotations
 
-import functools
 import math
 
 import numpy as np
@@ -105,17 +104,6 @@ def signal_units(scenario) -> tuple[tuple[str, str], ...] | None:
     return None if robot is None else robot_signal_units(robot)
 
 
-@functools.lru_cache(maxsize=16)
-def _body_mass(path: str, body: str) -> float:
-    """The mass of the MJCF's body and its subtree [kg]: what the robot's plant multiplies a
-    force gust [m/s^2] by (harness.plants.mujoco_robot.RobotPlant.mass)."""
-    import mujoco
-
-    model = mujoco.MjModel.from_xml_path(path)
-    return float(model.body_subtreemass[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY,
-                                                          body)])
-
-
 def _wrap(angle: np.ndarray) -> np.ndarray:
     """An angle to (-pi, pi]."""
     return np.pi - np.remainder(np.pi - angle, 2 * np.pi)
@@ -170,8 +158,10 @@ def robot_signals(episode, scenario, robot=None) -> dict[str, np.ndarray]:
     force = np.repeat(weather.kicks, episode.steps_per_interval, axis=0)[:p]
     if weather.gust is not None:
         # As the plant pushes it: mass * gust on the first two channels (F_x, F_y) at each step.
+        from harness.plants.mujoco_robot import body_mass  # MuJoCo only where gusts are on
+
         force = force.copy()
-        force[:, :2] += _body_mass(str(scenario.sim.model_path), robot.body) * weather.gust[:p]
+        force[:, :2] += body_mass(str(scenario.sim.model_path), robot.body) * weather.gust[:p]
     force = held(force)
     out.update({f"wind_{c.name}": force[:, i] for i, c in enumerate(robot.disturbances)})
     return out
@@ -213,7 +203,7 @@ def _robot_shipped(robot, start: float, duration: float) -> dict[str, str]:
     robot.arrives_radius of the goal position for the episode's last second).
 
     A Box's limits allow what bound_violation_steps allows: a thrust counts as outside its box
-    beyond robot_metrics.BOX_ATOL (1e-9, absolute, in the control's units: the controllers
+    beyond robots.BOX_ATOL (1e-9, absolute, in the control's units: the controllers
     clip to the box and MuJoCo clamps ctrl, so only rounding is left). So `bound` and
     `bound_low` both hold exactly when the episode has no box violation, and `bound`'s
     robustness is the headroom u_high + BOX_ATOL - max u (the lower limit is its own
@@ -222,8 +212,7 @@ def _robot_shipped(robot, start: float, duration: float) -> dict[str, str]:
     for a solver's point on the cone) would pass 1.5e-7 N over the free-flyer's 1.5 N, which
     the metric counts. A NormBall takes the point mass's relative 1 + BOUND_RTOL.
     """
-    from harness.robot_metrics import BOX_ATOL
-    from harness.robots import Box
+    from harness.robots import BOX_ATOL, Box
 
     if isinstance(robot.control_set, Box):
         tolerance = repr(BOX_ATOL)  # 1e-09: the shortest text of the same float

@@ -11,6 +11,8 @@ from dataclasses import dataclass
 from decimal import Decimal
 from fractions import Fraction
 
+from harness.requirements.messages import Known, syntax_message, unknown_message
+
 SIGNALS = {
     "t": "s", "px": "m", "py": "m", "vx": "m/s", "vy": "m/s", "dist": "m", "speed": "m/s",
     "ux": "m/s^2", "uy": "m/s^2", "unorm": "m/s^2", "a_max": "m/s^2",
@@ -126,7 +128,7 @@ def compile_requirement(name: str, formula: str, *, timestep: float, n_samples: 
     if not formula.strip():
         raise RequirementError(f"{label}: the formula is empty")
     _refuse_stray_characters(label, formula)
-    known = _Known(dict(SIGNALS if signals is None else signals), robot)
+    known = Known(dict(SIGNALS if signals is None else signals), robot)
     tree = _rtamt_tree(label, formula, known)
     root = _convert(tree, label, formula, timestep, known)
     _proposition(root, label, formula, "the formula")
@@ -140,16 +142,7 @@ def compile_requirement(name: str, formula: str, *, timestep: float, n_samples: 
                     lookahead=lookahead, warning=_units_warning(label, root, known.units))
 
 
-@dataclass(frozen=True)
-class _Known:
-    """The signals a formula may read: name -> unit, and whose they are (None: the point
-    mass's)."""
-
-    units: dict
-    robot: str | None = None
-
-
-def _rtamt_tree(label: str, formula: str, known: _Known):
+def _rtamt_tree(label: str, formula: str, known: Known):
     import logging
 
     import rtamt
@@ -165,7 +158,7 @@ def _rtamt_tree(label: str, formula: str, known: _Known):
     try:
         spec.parse()
     except Exception as error:  # rtamt raises its own exception types, and KeyError
-        raise RequirementError(_syntax_message(label, formula, error, known)) from None
+        raise RequirementError(syntax_message(label, formula, error, known)) from None
     finally:
         logger.setLevel(level)
     return spec.ast.specs[0]
@@ -241,46 +234,13 @@ def _said(node) -> str:
     return f"a formula ({getattr(node, 'op', 'until')})"
 
 
-def _syntax_message(label: str, formula: str, error: Exception, known: _Known) -> str:
-    text = " ".join(str(error).split())
-    found = re.search(r"(\d+):(\d+): Syntax ERROR, (.*?)( expecting .*)?$", text)
-    if found:
-        column = int(found.group(2))
-        return (f"{label}: syntax error at position {column + 1} of {formula!r}: "
-                f"{found.group(3)}")
-    unknown = _unknown_signal(formula, known)
-    if unknown is not None:
-        return _unknown_message(label, formula, *unknown, known)
-    return f"{label}: cannot parse {formula!r}: {text}"
-
-
-_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-_KEYWORDS = {"always", "eventually", "until", "and", "or", "not", "implies", "iff", "xor",
-             "abs", "sqrt", "exp", "pow", "true", "false", "G", "F", "U", "s", "ms", "us", "ns",
-             "once", "historically", "since", "next", "prev", "rise", "fall", "precedes"}
-
-
-def _unknown_signal(formula: str, known: _Known) -> tuple[str, int] | None:
-    for match in _WORD.finditer(formula):
-        if match.group() not in known.units and match.group() not in _KEYWORDS:
-            return match.group(), match.start()
-    return None
-
-
-def _unknown_message(label: str, formula: str, word: str, position: int,
-                     known: _Known) -> str:
-    whose = "signals" if known.robot is None else f"robot {known.robot}'s signals"
-    return (f"{label}: unknown signal {word!r} at position {position + 1} of {formula!r}; "
-            f"{whose}: {', '.join(known.units)}")
-
-
 _COMPARE = {"LESS": "<", "LEQ": "<=", "GREATER": ">", "GEQ": ">=", "EQUAL": "==", "NEQ": "!="}
 _ARITH = {"Addition": "+", "Subtraction": "-", "Multiplication": "*", "Division": "/",
           "Abs": "abs", "Sqrt": "sqrt", "Exp": "exp", "Pow": "pow"}
 _LOGIC = {"Neg": "not", "Conjunction": "and", "Disjunction": "or", "Implies": "implies"}
 
 
-def _convert(node, label: str, formula: str, timestep: float, known: _Known):
+def _convert(node, label: str, formula: str, timestep: float, known: Known):
     kind = type(node).__name__
     children = list(node.children)
 
@@ -290,9 +250,9 @@ def _convert(node, label: str, formula: str, timestep: float, known: _Known):
     if kind == "Variable":
         if node.var not in known.units:
             position = re.search(rf"\b{re.escape(node.var)}\b", formula)
-            raise RequirementError(_unknown_message(label, formula, node.var,
-                                                    position.start() if position else 0,
-                                                    known))
+            raise RequirementError(unknown_message(label, formula, node.var,
+                                                   position.start() if position else 0,
+                                                   known))
         return Signal(node.var)
     if kind == "Constant":
         return Const(float(node.val))

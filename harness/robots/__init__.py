@@ -24,6 +24,7 @@ find them as the parent did), so a command that names no robot never imports one
 """
 
 from harness.robots.base import (
+    BOX_ATOL,
     Box,
     Channel,
     Drawing,
@@ -108,6 +109,6 @@ def get(name: str) -> Robot:
         raise ValueError(f"unknown robot {name!r}; known: {', '.join(known)}") from None
 
 
-__all__ = ["DEFAULT", "FREEFLYER", "GROUP", "POINT_MASS", "Box", "Channel", "Drawing",
+__all__ = ["BOX_ATOL", "DEFAULT", "FREEFLYER", "GROUP", "POINT_MASS", "Box", "Channel", "Drawing",
            "LinearModel", "NonlinearModel", "NormBall", "PluginError", "Robot", "RobotTask",
            "builtin_controllers", "continuous_model", "get", "names", "plugin_scenarios"]

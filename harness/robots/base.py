@@ -41,6 +41,12 @@ class NormBall:
         return np.maximum(np.linalg.norm(controls, axis=1) - self.radius(task), 0.0)
 
 
+# A control counts as outside its box beyond this, in its units (newtons for a thruster): the
+# controllers clip to the box and MuJoCo clamps ctrl to ctrlrange, so anything past rounding
+# (1e-12 N of a 1.5 N thrust) would be a controller or plant that does not respect it.
+BOX_ATOL = 1e-9
+
+
 @dataclass(frozen=True)
 class Box:
     """low <= u_i <= high for every actuator i; low fixed (0: a thruster only pushes), high

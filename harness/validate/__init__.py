@@ -25,23 +25,19 @@ From Python (a tuner, a notebook, a test):
 """
 
 from harness.errors import SuiteError
-from harness.validate.report import Report, json_report, junit_xml, table_text
-from harness.validate.run import controller_spec, validate
-from harness.validate.suite import (
+from harness.validate.check import (
     COMPARATORS,
     DEFAULT_CONTROLLER,
-    DEFAULT_SUITE,
     METRICS,
     STATISTICS,
-    SUITES_DIR,
     UNDER_TEST,
     Check,
-    Suite,
     configuration_of,
     controllers_of,
-    load_suite,
-    under_test_of,
 )
+from harness.validate.report import Report, json_report, junit_xml, table_text
+from harness.validate.run import controller_spec, validate
+from harness.validate.suite import DEFAULT_SUITE, SUITES_DIR, Suite, load_suite, under_test_of
 from harness.validate.verdicts import (
     FAIL,
     INCONCLUSIVE,

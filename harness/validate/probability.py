@@ -23,7 +23,7 @@ from harness.requirements import requirement_of
 from harness.scenarios import Configuration
 from harness.seeds import count_problem
 from harness.sequential import FAIL, INCONCLUSIVE, PASS
-from harness.validate.suite import (
+from harness.validate.check import (
     PROBABILITY,
     UNDER_TEST,
     Check,

@@ -23,9 +23,10 @@ from harness.campaign import run_campaign
 from harness.parallel import CampaignExecutor
 from harness.scenarios import Configuration
 from harness.seeds import seed_range
+from harness.validate.check import Check
 from harness.validate.report import Report
 from harness.validate.stopping import judge_sequential, limit
-from harness.validate.suite import Check, Suite
+from harness.validate.suite import Suite
 
 # Episodes per configuration per round: at least the worker count (2 cores here). Looks cost
 # the guarantee nothing (the CS covers at every n); measured on the shipped suite

@@ -24,15 +24,9 @@ from harness.parallel import (
 from harness.scenarios import Configuration
 from harness.seeds import seed_range
 from harness.sequential import INCONCLUSIVE, PASS
+from harness.validate.check import UNDER_TEST, Check, configuration_of, controllers_of
 from harness.validate.report import Report
-from harness.validate.suite import (
-    UNDER_TEST,
-    Check,
-    Suite,
-    configuration_of,
-    controllers_of,
-    under_test_of,
-)
+from harness.validate.suite import Suite, under_test_of
 from harness.validate.verdicts import judge, nonconforming_seeds
 
 

@@ -17,7 +17,7 @@ import pyarrow as pa
 
 from harness import sequential
 from harness.scenarios import Configuration
-from harness.validate.suite import Check
+from harness.validate.check import Check
 from harness.validate.verdicts import (
     FAIL,
     INCONCLUSIVE,

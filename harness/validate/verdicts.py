@@ -22,7 +22,7 @@ from harness.requirements import column as requirement_column
 from harness.scenarios import Configuration
 from harness.sequential import FAIL, INCONCLUSIVE, PASS, Status, holds
 from harness.stats import WORST
-from harness.validate.suite import Check
+from harness.validate.check import Check
 
 
 @dataclass(frozen=True)

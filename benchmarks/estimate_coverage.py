@@ -1,6 +1,6 @@
 """How often `estimate`'s 95 % interval covers the truth, per method, budget and radius.
 
-    .venv/bin/python benchmarks/estimate_coverage.py [--repeats 100] [--methods ce,subset]
+    .venv/bin/python benchmarks/estimate_coverage.py [--repeats 100] [--methods ce,ce-model,subset]
         [--budgets 1500,3000,10000] [--radii 20,25,30]
 
 The exact case: the open-loop plan in the seed's wind on the ideal model, whose final position
@@ -12,6 +12,9 @@ same p: tests/test_search.py holds the two to each other), so that hundreds of r
 take minutes. Each repetition is `estimate` on its own seed; a run that does not reach the
 failure domain states a bound (P <= its figure), counted apart: its claim holds when the bound
 is above the truth.
+
+`ce-model` is cross entropy with its subspace from model gradients (estimate --gradient
+model): here the map's exact gradient, as a model pass of the ideal plant gives it (no episode).
 
 Prints one line per cell: the repetitions whose interval covered, the ones reached, the bounds
 that held, and the median relative error. With 100 repetitions an interval that covers 95 % of
@@ -50,6 +53,21 @@ class RingMap:
     def left(self) -> int:
         return self.budget - self.episodes
 
+    def gradients(self, Y):
+        """The margin's exact gradients at the rows of Y (what a model pass gives: no
+        episode): g = R - ||p||, so dg/dy = -(p / ||p||) . dp/dy, dp/dy the kicks' levers."""
+        from harness.search.gradient import ModelGradient
+
+        out = []
+        for y in np.atleast_2d(Y):
+            p = np.array([y[0::2] @ LEVERS, y[1::2] @ LEVERS])
+            gradient = np.empty(len(y))
+            gradient[0::2], gradient[1::2] = -p[0] / np.hypot(*p) * LEVERS, \
+                -p[1] / np.hypot(*p) * LEVERS
+            out.append(ModelGradient(float(self.failure.margin(float(np.hypot(*p)))), gradient,
+                                     ""))
+        return out
+
     def margins(self, Y):
         from harness.search.points import BudgetExhausted
 
@@ -71,7 +89,8 @@ def cell(method: str, budget: int, radius: float, repeats: int) -> str:
     started = time.perf_counter()
     for seed in range(repeats):
         try:
-            found = estimate(RingMap(radius, budget), seed=seed, method=method)
+            found = estimate(RingMap(radius, budget), seed=seed, method=method.split("-")[0],
+                             gradient="model" if method.endswith("-model") else "fd")
         except ValueError:  # a budget the method refuses
             refused += 1
             continue
@@ -96,7 +115,7 @@ def cell(method: str, budget: int, radius: float, repeats: int) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=100)
-    parser.add_argument("--methods", default="ce,subset")
+    parser.add_argument("--methods", default="ce,ce-model,subset")
     parser.add_argument("--budgets", default="1500,3000,10000")
     parser.add_argument("--radii", default="20,25,30")
     args = parser.parse_args()

@@ -166,7 +166,8 @@ def run_estimate(check: Check, configuration: Configuration, executor, *,
                           on_rows=watch)
     started = time.perf_counter()
     try:
-        found = estimate(evaluator, method=check.method, seed=seed)
+        found = estimate(evaluator, method=check.method, seed=seed,
+                         gradient=_gradient(check, configuration, failure))
     except (ControllerError, TrajectoryError) as error:  # as any check FAILs on such episodes
         return Estimated(None, evaluator.episodes, nonconforming[0], seed,
                          time.perf_counter() - started, FAIL,
@@ -179,6 +180,21 @@ def run_estimate(check: Check, configuration: Configuration, executor, *,
                          f"{' '.join(str(error).split())}")
     return Estimated(found, evaluator.episodes, nonconforming[0], seed,
                      time.perf_counter() - started)
+
+
+def _gradient(check: Check, configuration: Configuration, failure) -> str:
+    """How cross entropy finds its subspace, as `estimate` decides by default: model passes
+    where they apply (this process's setup of the configuration says whether its controller
+    gives du/dx), else finite differences. The budget was checked against the finite
+    differences' least when the suite loaded (no controller is built then), which holds for
+    both."""
+    if check.method != "ce":
+        return "fd"
+    from harness.parallel.setups import setup_for
+    from harness.search.gradient import unsupported
+
+    setup = setup_for(configuration)
+    return "model" if unsupported(setup.scenario, failure, setup.controller) is None else "fd"
 
 
 def judge_probability(check: Check, controller: str, run: Estimated) -> Verdict:

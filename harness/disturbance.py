@@ -48,6 +48,10 @@ class Layout:
         (None: no sensor noise).
       kick_active: (4,) the kicks' columns with non-zero variance (the seed's: vx, vy).
       gust_active: (2,) the gust axes with std > 0; sensor_active: (4,) components with std > 0.
+      kick_names: what each kicks' normal pushes, by name (a robot's: the disturbance channel
+        its column of the covariance root lies along, e.g. the free-flyer's torque, Fx, Fy in
+        the eigenvalues' order, or "normal j" where it mixes channels), None for the point
+        mass's px, py, vx, vy.
     """
 
     n_intervals: int
@@ -56,6 +60,7 @@ class Layout:
     kick_active: tuple[bool, ...]
     gust_active: tuple[bool, ...] = (False, False)
     sensor_active: tuple[bool, ...] = (False, False, False, False)
+    kick_names: tuple[str, ...] | None = None
 
     def blocks(self) -> list[tuple[str, tuple[int, int], tuple[bool, ...]]]:
         out = [("kicks", (self.n_intervals, len(self.kick_active)), self.kick_active)]
@@ -106,8 +111,9 @@ class Layout:
 
     def inert(self) -> list[str]:
         """What moves nothing, in words (left out of ||z||)."""
-        kicks = (("px", "py", "vx", "vy") if len(self.kick_active) == 4 else
-                 tuple(f"channel {i}" for i in range(len(self.kick_active))))
+        kicks = self.kick_names or (("px", "py", "vx", "vy") if len(self.kick_active) == 4
+                                    else tuple(f"channel {i}"
+                                               for i in range(len(self.kick_active))))
         names = {"kicks": kicks, "gusts": ("x", "y"), "sensor": ("px", "py", "vx", "vy")}
         return [f"{name} {label}" for name, _, mask in self.blocks()
                 for label, on in zip(names[name], mask, strict=True) if not on]
@@ -126,9 +132,27 @@ def layout(scenario: Scenario) -> Layout:
     n_calls = None
     if scenario.sensor.noisy:
         n_calls = n * (per_interval // (scenario.replan_every or per_interval))
+    names = None if scenario.robot == "point-mass" else _kick_names(scenario)
     return Layout(n_intervals=n, n_physics=n_physics, n_calls=n_calls, kick_active=kick_active,
                   gust_active=gust_active,
-                  sensor_active=tuple(s > 0 for s in scenario.sensor.noise_std))
+                  sensor_active=tuple(s > 0 for s in scenario.sensor.noise_std),
+                  kick_names=names)
+
+
+def _kick_names(scenario: Scenario) -> tuple[str, ...]:
+    """What each kicks' normal of a robot pushes: normal j multiplies column j of the
+    covariance root, the covariance's j-th eigenvector (eigenvalues ascending), named by the
+    disturbance channel it lies along, or "normal j" where it mixes channels."""
+    from harness import robots
+
+    channels = [c.name for c in robots.get(scenario.robot).disturbances]
+    vectors = np.linalg.eigh(np.asarray(scenario.task.wind_covariance, dtype=float))[1]
+    names = []
+    for j, vector in enumerate(vectors.T):
+        along = int(np.argmax(np.abs(vector)))
+        axis = abs(abs(vector[along]) - 1.0) <= 1e-12 and along < len(channels)
+        names.append(channels[along] if axis else f"normal {j}")
+    return tuple(names)
 
 
 def seed_normals(scenario: Scenario, seed: int) -> Normals:

@@ -26,6 +26,23 @@ SCALARS = (
 # The scalars a robot with a heading and thrusters adds (harness.robot_metrics): checks and
 # searches may judge them too; a point-mass run has none of them.
 ROBOT_SCALARS = ("final_heading_error", "fuel", "max_control")
+# The point mass's own scalars, which a run of another robot does not report: the norm of its
+# acceleration (a robot's thrusts have a box, max_control), its eq. (8) cost, the measured
+# latency's waits and the offset-free MPC's push estimate.
+POINT_MASS_SCALARS = (
+    "max_control_norm", "realised_cost", "wait_steps_median", "wait_steps_max",
+    "disturbance_estimate_final_norm", "disturbance_estimate_max_norm",
+    "disturbance_estimate_saturated_steps",
+)
+
+
+def scalars_of(robot: str) -> tuple[str, ...]:
+    """The scalars a run of `robot` reports (a failure, a check or an objective may be stated
+    on them): SCALARS for the point mass; for any other robot the ones it shares with it, then
+    ROBOT_SCALARS (harness.robot_metrics.summary)."""
+    if robot == robots.DEFAULT:
+        return SCALARS
+    return tuple(n for n in SCALARS if n not in POINT_MASS_SCALARS) + ROBOT_SCALARS
 # Where the physics is the planning model, a hold's conformance residual is rounding: each RK4
 # step of a double integrator under a constant push is exact in arithmetic, and its four stages
 # round position and velocity a few times (~4 eps of the state's scale a step), the ZOH

@@ -96,10 +96,11 @@ def parser() -> argparse.ArgumentParser:
     falsify.add_argument("--no-record", action="store_true",
                          help="write no recording of the failing episode")
     falsify.add_argument("--gradient", choices=("model", "fd"),
-                         help="model: each gradient one pass through the ideal model and the "
-                         "controller's du/dx (sensitivity()); fd: finite differences, one "
-                         "episode a direction (default: model where the plant is analytic "
-                         "and the controller gives du/dx, else fd)")
+                         help="model (the point mass's): each gradient one pass through the "
+                         "ideal model and the controller's du/dx (sensitivity()); fd: finite "
+                         "differences, one episode a direction (default: model where the plant "
+                         "is analytic and the controller gives du/dx, else fd, as on every "
+                         "other robot)")
     estimate = commands.add_parser("estimate", help="the probability of a (rare) failure "
                                    "with its 95%% interval, by importance sampling, subset "
                                    "sampling or Monte Carlo")

@@ -21,7 +21,7 @@ from harness import requirements, scenarios
 from harness.campaign import MAX_EPISODES, MAX_SEED
 from harness.commands.preamble import EXECUTOR_FLAGS, check_executor_options, refuse_inside
 from harness.disturbance import fit_weather, layout, read_weather, write_weather
-from harness.errors import PROG, UsageError, flags_named
+from harness.errors import PROG, flags_named
 from harness.files import check_writable, json_text, make_directory, write_text
 from harness.parallel import WORKER_TIMEOUT
 from harness.scenarios import replay_words
@@ -40,9 +40,6 @@ def _configuration(name, overrides, sim, controller, requires):
     from harness.scenarios import Configuration, resolve
 
     scenario = resolve(name, overrides, sim=sim, controller=controller, requires=requires)
-    if scenario.robot != "point-mass":  # its disturbance layout and metrics are not searched
-        raise UsageError(f"falsify and estimate search the point mass's wind only: {name} flies "
-                         f"robot {scenario.robot!r} (docs/how-to/robots.md)")
     return Configuration(label=name, scenario=scenario, overrides=tuple(overrides), sweep=(),
                          config_hash=scenarios.config_hash(scenario), requires=tuple(requires))
 
@@ -84,6 +81,9 @@ def _gradient(requested: str | None, setup, failure) -> str:
     if requested not in (None, "model", "fd"):
         raise ValueError(f"--gradient must be model or fd, got {requested!r}")
     scenario = setup.scenario
+    if scenario.robot != "point-mass":  # finite differences of its own episodes, always
+        _refuse_model(requested, scenario)
+        return "fd"
     reason = unsupported(scenario, failure, setup.controller)
     if requested == "model" and reason is not None:
         raise ValueError(f"--gradient model: {reason}; it needs a controller with "
@@ -93,6 +93,16 @@ def _gradient(requested: str | None, setup, failure) -> str:
     if requested is not None:
         return requested
     return "model" if reason is None and scenario.sim.plant == "analytic" else "fd"
+
+
+def _refuse_model(requested: str | None, scenario) -> None:
+    """`--gradient model` on a robot other than the point mass, refused before anything is
+    built: the model pass is the point mass's."""
+    from harness.search.gradient import robot_unsupported
+
+    if requested == "model" and scenario.robot != "point-mass":
+        raise ValueError(f"--gradient model: {robot_unsupported(scenario.robot)}; use "
+                         f"--gradient fd (the default for {scenario.name})")
 
 
 def _directory(out: str | None, kind: str, name: str, words: list[str]) -> Path:
@@ -159,7 +169,8 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
 
     configuration = _configuration(name, overrides, sim, controller, requires)
     scenario = configuration.scenario
-    failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
+    failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements), scenario.robot)
+    _refuse_model(gradient, scenario)
     setup = _prepared(configuration, budget, workers, seed, worker_timeout, dask)
     mode = _gradient(gradient, setup, failure)
     _one_iteration(name, least_budget(scenario) if mode == "fd" else LEAST_GUIDED, budget, mode)
@@ -301,7 +312,7 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
         raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
     configuration = _configuration(name, overrides, sim, controller, requires)
     scenario = configuration.scenario
-    failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
+    failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements), scenario.robot)
     _prepared(configuration, budget, workers, seed, worker_timeout, dask)
     least, why = least_budget(method, directions(space(scenario).layout).shape[1])
     if budget < least:

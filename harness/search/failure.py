@@ -14,7 +14,12 @@ import math
 import re
 from dataclasses import dataclass
 
-from harness.metrics import SCALARS
+from harness.metrics import (
+    POINT_MASS_SCALARS,
+    ROBOT_SCALARS,
+    SCALARS,  # noqa: F401 (the point mass's metrics: tests read them here)
+    scalars_of,
+)
 from harness.requirements import METRIC as REQUIREMENT
 from harness.requirements import column as requirement_column
 from harness.requirements import requirement_of
@@ -76,15 +81,18 @@ class Failure:
         return g < 0 if self.strict else g <= 0
 
 
-def parse_fails(text: str, requirements: tuple[str, ...] = ()) -> Failure:
+def parse_fails(text: str, requirements: tuple[str, ...] = (), robot: str = "point-mass"
+                ) -> Failure:
     """`METRIC OP VALUE` or `requirement:NAME`, checked before any episode runs.
 
     Args:
       requirements: the names the scenario has (`--require`), for requirement:NAME.
+      robot: the robot the scenario flies: METRIC must be one its runs report
+        (harness.metrics.scalars_of).
 
     Raises:
-      FailureError: an unknown metric or requirement, an operator other than < <= > >=, a
-        value that is not a finite number.
+      FailureError: an unknown metric or requirement, a metric the robot's runs do not
+        report, an operator other than < <= > >=, a value that is not a finite number.
     """
     name = requirement_of(text)
     if name is not None:
@@ -99,9 +107,16 @@ def parse_fails(text: str, requirements: tuple[str, ...] = ()) -> Failure:
                            f"{' '.join(OPERATORS)}, e.g. \"final_position_error > 3\") or "
                            f"requirement:NAME")
     metric, op, value = found.groups()
-    if metric not in SCALARS:
+    known = scalars_of(robot)
+    if metric not in known:
+        if metric in POINT_MASS_SCALARS or metric in ROBOT_SCALARS:
+            whose = ("the point mass's" if metric in POINT_MASS_SCALARS else
+                     "measured on robots with thrusters")
+            raise FailureError(f"--fails {text!r}: {metric} is {whose}, and a run of robot "
+                               f"{robot} does not report it; its metrics: {', '.join(known)}, "
+                               f"or requirement:NAME")
         raise FailureError(f"--fails {text!r}: unknown metric {metric!r}; metrics: "
-                           f"{', '.join(SCALARS)}, or requirement:NAME")
+                           f"{', '.join(known)}, or requirement:NAME")
     try:
         threshold = float(value)
     except ValueError:

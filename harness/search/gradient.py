@@ -58,6 +58,8 @@ class ModelGradient:
 
 def unsupported(scenario, failure, controller) -> str | None:
     """Why a model pass cannot give this search's gradient (one phrase), or None."""
+    if scenario.robot != "point-mass":
+        return robot_unsupported(scenario.robot)
     if failure.metric not in METRICS and failure.requirement is None:
         return (f"the margin of {failure.metric} is not differentiated (model gradients: "
                 f"{', '.join(METRICS)} or requirement:NAME)")
@@ -72,6 +74,12 @@ def unsupported(scenario, failure, controller) -> str | None:
     if scenario.wind.gusts == "air":
         return "wind.gusts=air blows through MuJoCo's fluid model, which the ideal plant lacks"
     return None
+
+
+def robot_unsupported(robot: str) -> str:
+    """Why no model pass differentiates a search on `robot` (not the point mass)."""
+    return (f"the model pass differentiates the point mass's ideal ZOH plant and its "
+            f"controllers' sensitivities, and robot {robot} has neither")
 
 
 def _has_until(scenario, name: str) -> bool:

@@ -131,9 +131,12 @@ def test_compare_puts_the_mpc_beside_the_pd_baseline(capsys):
     (("run", "ff-wind", "--set", "sim.timestep=0.3"), "sim.timestep=0.3 is longer than the "
      "control interval task.dt=0.1"),
     (("run", "mpc-wind", "--set", "sim.timestep=0.2"), "sim.timestep=0.2 is longer"),
-    (("falsify", "ff-wind", "--fails", "final_position_error > 0.05"), "point mass's wind only"),
-    (("estimate", "ff-wind", "--fails", "final_position_error > 0.05", "--method", "mc",
-      "--budget", "10"), "flies robot 'freeflyer'"),
+    # falsify and estimate search it (tests/test_search_robot.py) by finite differences, on
+    # the metrics its runs report.
+    (("falsify", "ff-wind", "--fails", "final_position_error > 0.05", "--gradient", "model"),
+     "robot freeflyer has neither; use --gradient fd"),
+    (("estimate", "ff-wind", "--fails", "realised_cost > 5", "--method", "mc",
+      "--budget", "10"), "realised_cost is the point mass's"),
 ])
 def test_bad_input_is_one_line_and_exit_2(capsys, argv, message):
     code, out, err = cli(capsys, *argv, *(() if argv[0] in ("campaign", "estimate") else

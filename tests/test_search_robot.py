@@ -226,3 +226,22 @@ def test_the_robot_metrics_are_columns_of_a_real_run():
     assert set(scalars_of("freeflyer")) <= set(columns)
     assert all(columns[name] is not None for name in scalars_of("freeflyer"))
     assert not set(POINT_MASS_SCALARS) & set(columns)
+
+
+def test_estimate_from_the_command_line_on_a_users_robot(idle_thrusterbot, capsys, tmp_path):
+    """The installed thrusterbot and a user's controller module, found by the pool's worker as
+    by this process: every episode a row of results.parquet, P by plain Monte Carlo."""
+    import pyarrow.parquet as pq
+
+    code, out, _ = run(capsys, "estimate", "thrusterbot-wind", "--controller",
+                       "idle_thrusters:make_idle", *[w for o in OVERRIDES for w in ("--set", o)],
+                       "--fails", f"final_position_error > {np.linalg.norm(X0):.6f}",
+                       "--method", "mc", "--budget", "40", "--workers", "1", "--out", "est",
+                       "--json", "p.json", "--quiet")
+    assert code == 0, out
+    data = json.loads((tmp_path / "p.json").read_text())
+    rows = pq.read_table(tmp_path / "est" / "results.parquet").to_pydict()
+    assert data["episodes"] == len(rows["point"]) == 40
+    assert "fuel" in rows and "final_heading_error" in rows and "realised_cost" not in rows
+    # The threshold is the start's distance: about half the winds end farther off.
+    assert 8 <= data["failures_seen"] == sum(rows["failed"]) <= 32

@@ -73,9 +73,9 @@ def _prepared(configuration, budget: int, workers: int | None,
 def _gradient(requested: str | None, setup, failure) -> str:
     """--gradient as the search runs it: model where a model pass gives this search's
     gradient (the ideal plant, a controller with sensitivity(), a differentiated metric), fd
-    otherwise (and on MuJoCo, where the twin's gradient guides only when asked for);
-    `--gradient model` where no model pass applies is refused, saying why and what is
-    accepted."""
+    otherwise (and on MuJoCo, where the twin's gradient guides only when asked for; and on
+    every robot but the point mass, whose ideal twin the model pass is); `--gradient model`
+    where no model pass applies is refused, saying why and what is accepted."""
     from harness.search.gradient import METRICS, unsupported
 
     if requested not in (None, "model", "fd"):

@@ -29,6 +29,8 @@ WEATHER_FORMAT = 1
 # Compared as resolved: steps=null is task.K + 1 intervals (task.K decides nothing else here).
 WEATHER_KEYS = ("steps", "task.dt", "task.wind_covariance", "sim.timestep", "wind.gusts",
                 "wind.mean", "wind.std", "wind.tau", "sensor.noise_std", "replan_every")
+# A robot's task gives its intervals by its duration (steps=null flies task.duration / dt).
+ROBOT_WEATHER_KEYS = (*WEATHER_KEYS, "task.duration")
 # The arrays a weather file holds besides its normals: what the normals make, each checked
 # against them bit for bit when the file is fitted (an edited one is refused, not ignored).
 DERIVED = ("kicks", "gust", "air", "sensor_noise")
@@ -166,11 +168,12 @@ def seed_normals(scenario: Scenario, seed: int) -> Normals:
 # Weather files
 
 
-def _weather_config(config: dict, path: str | Path | None = None) -> dict:
+def _weather_config(config: dict, path: str | Path | None = None,
+                    keys: tuple[str, ...] = WEATHER_KEYS) -> dict:
     """The keys of a resolved config (Scenario.to_dict) that decide the weather, steps as the
     intervals it resolves to (null: task.K + 1)."""
     out = {}
-    for key in WEATHER_KEYS:
+    for key in keys:
         head, _, leaf = key.rpartition(".")
         section = config.get(head, {}) if head else config
         if not isinstance(section, dict):
@@ -328,15 +331,16 @@ def fit_weather(found: WeatherFile, scenario: Scenario, *, path: str | Path) -> 
     weather-deciding key (steps, dt, gusts, ...) or other shapes. Controller, MPC options and
     requirements may differ: the same wind, flown another way."""
     # Through JSON, as the file stores it: tuples and lists compare as one.
-    mine = _weather_config(json.loads(json.dumps(scenario.to_dict())))
-    theirs = _weather_config(found.config, path)
     # The point mass's configs hold no robot key (their hashes predate robots).
     made_for = found.config.get("robot", "point-mass")
     if made_for != scenario.robot:
         raise WeatherError(f"--weather {path} was made for robot {made_for!r}, "
                            f"{scenario.name} flies robot {scenario.robot!r}: its normals "
                            f"are another robot's wind")
-    for key in WEATHER_KEYS:
+    keys = WEATHER_KEYS if scenario.robot == "point-mass" else ROBOT_WEATHER_KEYS
+    mine = _weather_config(json.loads(json.dumps(scenario.to_dict())), keys=keys)
+    theirs = _weather_config(found.config, path, keys=keys)
+    for key in keys:
         if mine[key] != theirs[key]:
             raise WeatherError(f"--weather {path} was made for {key}={_text(theirs[key])}, the "
                                f"scenario has {key}={_text(mine[key])}; the same normals would "

@@ -196,6 +196,11 @@ def test_falsify_the_free_flyer_and_replay_its_weather(capsys, tmp_path):
     code, _, err = run(capsys, "run", "mpc-wind", "--weather", "found/weather.npz",
                        "--no-record")
     assert code == 2 and "made for robot 'freeflyer'" in err and err.count("\n") == 1
+    # Its intervals are its task's duration: another is refused by name, not by a shape.
+    code, _, err = run(capsys, "run", "ff-wind", *FF[:2], "--set", "task.duration=8", *FF[4:],
+                       "--weather", "found/weather.npz", "--no-record")
+    assert code == 2 and err.count("\n") == 1
+    assert "was made for task.duration=4" in err and "--set task.duration=4" in err
 
 
 @pytest.mark.parametrize("argv, said", [

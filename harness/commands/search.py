@@ -20,16 +20,16 @@ from pathlib import Path
 from harness import requirements, scenarios
 from harness.campaign import MAX_EPISODES, MAX_SEED
 from harness.commands.preamble import EXECUTOR_FLAGS, check_executor_options, refuse_inside
-from harness.commands.search_gradient import gradient_mode, subspace_mode
+from harness.commands.search_gradient import gradient_mode, refuse_model, subspace_mode
 from harness.commands.search_parts import PartFiles
 from harness.disturbance import fit_weather, layout, read_weather, write_weather
-from harness.errors import PROG, UsageError, flags_named
+from harness.errors import PROG, flags_named
 from harness.files import check_writable, json_text, make_directory, write_text
 from harness.parallel import WORKER_TIMEOUT
 from harness.scenarios import replay_words
 from harness.search.estimate import DEFAULT_BUDGET, DEFAULT_METHOD
 from harness.search.failure import Failure, parse_fails
-from harness.search.points import Evaluator, robot_problem, still_problem
+from harness.search.points import Evaluator, still_problem
 
 SEARCH_DIR = Path("recordings") / "search"
 WEATHER = "weather.npz"
@@ -43,9 +43,6 @@ def _configuration(name, overrides, sim, controller, requires):
     from harness.scenarios import Configuration, resolve
 
     scenario = resolve(name, overrides, sim=sim, controller=controller, requires=requires)
-    problem = robot_problem(scenario, name)
-    if problem is not None:  # its disturbance layout and metrics are not searched
-        raise UsageError(problem)
     return Configuration(label=name, scenario=scenario, overrides=tuple(overrides), sweep=(),
                          config_hash=scenarios.config_hash(scenario), requires=tuple(requires))
 
@@ -139,7 +136,8 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
 
     configuration = _configuration(name, overrides, sim, controller, requires)
     scenario = configuration.scenario
-    failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
+    failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements), scenario.robot)
+    refuse_model(gradient, scenario)
     setup = _prepared(configuration, budget, workers, seed, worker_timeout, dask)
     mode = gradient_mode(gradient, setup, failure)
     _one_iteration(name, least_budget(scenario) if mode == "fd" else LEAST_GUIDED, budget, mode)
@@ -283,7 +281,8 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
         raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
     configuration = _configuration(name, overrides, sim, controller, requires)
     scenario = configuration.scenario
-    failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements))
+    failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements), scenario.robot)
+    refuse_model(gradient, scenario)
     setup = _prepared(configuration, budget, workers, seed, worker_timeout, dask)
     mode = subspace_mode(gradient, setup, failure, method)
     least, why = least_budget(method, directions(space(scenario).layout).shape[1], mode)

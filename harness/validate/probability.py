@@ -94,7 +94,8 @@ def probability_check(label: str, entry: dict[str, Any], requirements) -> Check:
     try:
         if name is not None:  # the suite's requirement or a shipped one, as a metric takes it
             formula = _requirement_formula(label, {**entry, "metric": fails}, requirements)
-        failure = parse_fails(fails, () if name is None else (name,))
+        failure = parse_fails(fails, () if name is None else (name,),
+                              scenarios.get(entry["scenario"]).robot)
     except FailureError as error:
         raise SuiteError(f"{label}: field 'fails': {str(error).removeprefix('--fails ')}") \
             from None
@@ -113,15 +114,14 @@ def probability_check(label: str, entry: dict[str, Any], requirements) -> Check:
 
 
 def estimate_problem(check: Check, configuration: Configuration) -> str | None:
-    """What `estimate` would refuse of this check before any episode, or None: a robot it does
-    not search, a scenario no random number moves, a budget below its method's least."""
+    """What `estimate` would refuse of this check before any episode, or None: a scenario no
+    random number moves, a budget below its method's least."""
     from harness.search.estimate import least_budget
     from harness.search.falsify import directions
-    from harness.search.points import robot_problem, space, still_problem
+    from harness.search.points import space, still_problem
 
     scenario = configuration.scenario
-    problem = robot_problem(scenario, check.scenario) or still_problem(scenario,
-                                                                       check.scenario)
+    problem = still_problem(scenario, check.scenario)
     if problem is not None:
         return problem
     least, why = least_budget(check.method, directions(space(scenario).layout).shape[1])
@@ -155,7 +155,8 @@ def run_estimate(check: Check, configuration: Configuration, executor, *,
     from harness.search.failure import parse_fails
     from harness.search.points import Evaluator
 
-    failure = parse_fails(check.fails, tuple(n for n, _ in configuration.scenario.requirements))
+    scenario = configuration.scenario
+    failure = parse_fails(check.fails, tuple(n for n, _ in scenario.requirements), scenario.robot)
     nonconforming = [0]
 
     def watch(rows: list[dict]) -> None:  # as a campaign's rows are flagged (run.py)
@@ -188,8 +189,8 @@ def _gradient(check: Check, configuration: Configuration, failure) -> str:
     gives du/dx), else finite differences. The budget was checked against the finite
     differences' least when the suite loaded (no controller is built then), which holds for
     both."""
-    if check.method != "ce":
-        return "fd"
+    if check.method != "ce" or configuration.scenario.robot != "point-mass":
+        return "fd"  # the model pass is the point mass's (harness.search.gradient)
     from harness.parallel.setups import setup_for
     from harness.search.gradient import unsupported
 

@@ -189,8 +189,8 @@ formula = "always[5.1,5.1] (dist <= {R:g})"
      "field 'budget': 100 is too small for a trustworthy interval by method 'ce'"),
     (check("c", 1e-3).replace(f"budget = {BUDGET}", "budget = 0"),
      "field 'budget': expected an integer >= 1"),
-    (check("c", 1e-3, extra='scenario = "ff-wind"\nsim = "mujoco"'),
-     "search the point mass's wind only: ff-wind flies robot 'freeflyer'"),
+    (check("c", 1e-3, fails="max_control_norm > 1", extra='scenario = "ff-wind"\nsim = "mujoco"'),
+     "max_control_norm is the point mass's, and a run of robot freeflyer does not report it"),
     ("""
 [[check]]
 name = "c"

@@ -37,12 +37,13 @@ LEAST_GUIDED = 3  # episodes of one model-guided iteration: the nominal weather,
 RECORDING = "failure.rrd"
 
 
-def _configuration(name, overrides, sim, controller, requires):
+def _configuration(name, overrides, sim, controller, requires, gradient=None):
     """The scenario as `run` resolves it, as a campaign Configuration (workers cache a Setup
-    per configuration)."""
+    per configuration); `--gradient model` on a robot without model passes refused now."""
     from harness.scenarios import Configuration, resolve
 
     scenario = resolve(name, overrides, sim=sim, controller=controller, requires=requires)
+    refuse_model(gradient, scenario)
     return Configuration(label=name, scenario=scenario, overrides=tuple(overrides), sweep=(),
                          config_hash=scenarios.config_hash(scenario), requires=tuple(requires))
 
@@ -134,16 +135,15 @@ def falsify_command(*, name: str, fails: str, overrides=(), sim=None, controller
     from harness.search.falsify import Outcome, falsify, least_budget
     from harness.search.guided import falsify_guided
 
-    configuration = _configuration(name, overrides, sim, controller, requires)
+    configuration = _configuration(name, overrides, sim, controller, requires, gradient)
     scenario = configuration.scenario
     failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements), scenario.robot)
-    refuse_model(gradient, scenario)
     setup = _prepared(configuration, budget, workers, seed, worker_timeout, dask)
     mode = gradient_mode(gradient, setup, failure)
     _one_iteration(name, least_budget(scenario) if mode == "fd" else LEAST_GUIDED, budget, mode)
     replay = replay_words(name, overrides, sim=sim, controller=controller, requires=requires)
-    words = [*replay, fails, budget, seed] + ([] if mode == "fd" else ["--gradient", mode])
-    directory = _directory(out, "falsify", name, words)
+    directory = _directory(out, "falsify", name, [*replay, fails, budget, seed]
+                           + ([] if mode == "fd" else ["--gradient", mode]))
     _outside(json_path, directory)
     with _fresh(directory):
         weather_path = check_writable(directory / WEATHER, label="the weather file")
@@ -279,10 +279,9 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
 
     if method not in METHODS:
         raise ValueError(f"--method must be one of {', '.join(METHODS)}, got {method!r}")
-    configuration = _configuration(name, overrides, sim, controller, requires)
+    configuration = _configuration(name, overrides, sim, controller, requires, gradient)
     scenario = configuration.scenario
     failure = parse_fails(fails, tuple(n for n, _ in scenario.requirements), scenario.robot)
-    refuse_model(gradient, scenario)
     setup = _prepared(configuration, budget, workers, seed, worker_timeout, dask)
     mode = subspace_mode(gradient, setup, failure, method)
     least, why = least_budget(method, directions(space(scenario).layout).shape[1], mode)

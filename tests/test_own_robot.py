@@ -1,7 +1,8 @@
 """A robot of another package, run without a line of the harness changed: the documented
-example (docs/examples/thrusterbot, a puck with four one-way thrusters) installed the way a
-user's package is, as a distribution on the path whose "harness.robots" entry point names its
-Robot, then flown through list, show, run, check-model, campaign and validate.
+example (docs/examples/thrusterbot, a puck with four one-way thrusters) installed the way
+`pip install` of its pyproject.toml leaves it, a package and a distribution on the path whose
+"harness.robots" entry point names its Robot, then flown through list, show, run,
+check-model, campaign and validate.
 
 Its physics is held to an independent computation: the puck is a double integrator, whose
 state after a held thrust and wind force is p + v t + a t^2 / 2 exactly; RK4 integrates that
@@ -29,7 +30,8 @@ EXAMPLE = Path(__file__).resolve().parent.parent / "docs" / "examples" / "thrust
 def _install(where: Path, entry: str = "thrusterbot:ROBOT") -> Path:
     """The example as an installed package: its module and a dist-info declaring the entry
     point (what `pip install` of a package with that pyproject table leaves on the path)."""
-    shutil.copytree(EXAMPLE, where / "thrusterbot")
+    shutil.copytree(EXAMPLE / "thrusterbot", where / "thrusterbot")
+    shutil.copy(EXAMPLE / "suite.toml", where / "suite.toml")
     info = where / "thrusterbot-0.1.dist-info"
     info.mkdir()
     (info / "METADATA").write_text("Metadata-Version: 2.1\nName: thrusterbot\nVersion: 0.1\n")
@@ -107,7 +109,7 @@ def test_check_model_passes_it_and_names_a_turned_thruster(installed, tmp_path, 
     assert "PASS" in capsys.readouterr().out
     # West pushing east: its column of B changes sign, the other three stay.
     turned = tmp_path / "turned.xml"
-    text = (EXAMPLE / "thrusterbot.xml").read_text()
+    text = (EXAMPLE / "thrusterbot" / "thrusterbot.xml").read_text()
     turned.write_text(text.replace('name="west" joint="x" gear="-1"',
                                    'name="west" joint="x" gear="1"'))
     assert main([*base, str(turned)]) == 1
@@ -151,7 +153,7 @@ def test_validate_fails_an_idle_controller_on_it(installed):
     from harness.parallel import inline_executor
     from harness.validate import FAIL, PASS, load_suite, validate
 
-    suite = load_suite(installed / "thrusterbot" / "suite.toml")
+    suite = load_suite(installed / "suite.toml")
 
     class Idle:
         def reset(self, task):
@@ -179,7 +181,7 @@ def test_campaign_and_validate_from_the_command_line(tmp_path):
     assert "thrusterbot-wind" in campaign.stdout and "median fuel" in campaign.stdout
     summary = json.loads((where / "out" / "summary.json").read_text())
     assert summary
-    validated = _subprocess(where, "validate", "thrusterbot/suite.toml", "--seeds", "4",
+    validated = _subprocess(where, "validate", "suite.toml", "--seeds", "4",
                             "--fixed", "--quiet")
     assert validated.returncode == 0, validated.stderr
     assert "pd: 4 passed, 0 failed" in validated.stdout

@@ -55,9 +55,11 @@ GRADIENTS = 5  # gradients of g (at the lowest first-level points) that span the
 # 102 a gradient, this allows 4).
 GRADIENT_SHARE = 0.3
 ENERGY = 0.999  # of the gradients' outer products the subspace holds
-# Model gradients cost no episode: enough of them to tell a subspace of up to 7 directions
-# from none, for the adjoint passes' wall time (~an episode's each, spread over the workers).
-MODEL_GRADIENTS = 8
+# Model gradients cost no episode (an adjoint pass is ~10 ms of a worker's time): enough of
+# them to see a subspace of up to 15 directions. The seed's MPC beyond 10 m needs 6-7: from 8
+# gradients its subspace had 3-5 directions and 2 of 4 seeds' intervals (3 000 episodes) missed
+# the 400 000-episode Monte Carlo value low; from 16, 6-7 directions and all 4 covered it.
+MODEL_GRADIENTS = 16
 DEFENSIVE = 0.1  # share of points drawn from the nominal law (bounds a weight by 1 / it)
 RADIAL = 0.3  # share drawn from N(0, scale I) on the subspace: every direction of it
 BATCH = 1000  # final-stage episodes per batch handed to the executor

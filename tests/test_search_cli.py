@@ -79,9 +79,10 @@ def test_estimate_a_certain_failure(capsys, tmp_path):
       "--gradient", "fd"],
      "--budget 1359 is too small for a trustworthy interval by --method ce on lqr-wind: 1360 "
      "at least (4 gradients of g, 102 episodes each, within 30% of the budget)"),
-    (["estimate", "lqr-wind", "--fails", "final_position_error > 3", "--budget", "399"],
-     "--budget 399 is too small for a trustworthy interval by --method ce on lqr-wind: 400 at "
-     "least (two levels of 200 episodes (the subspace's gradients are model passes))"),
+    (["estimate", "lqr-wind", "--fails", "final_position_error > 3", "--budget", "1359"],
+     "--budget 1359 is too small for a trustworthy interval by --method ce on lqr-wind: 1360 "
+     "at least (with model gradients, the least budget whose intervals were measured to "
+     "cover)"),
     (["estimate", "lqr-wind", "--fails", "final_position_error > 3", "--gradient", "model",
       "--method", "subset"], "--gradient is how --method ce finds its subspace"),
     (["estimate", "mpc-delay", "--fails", "final_position_error > 3", "--gradient", "model"],

@@ -49,6 +49,11 @@ MIN_LEVEL = 200
 # subspace of up to 3 directions is seen. Below it (1 000 episodes on the exact ring: two
 # gradients) it fell back to subset sampling on short levels: biased by -52 %, covering 92 %.
 CE_GRADIENTS = 4
+# With model gradients no episode goes to the subspace, yet small budgets' intervals were too
+# narrow in the deep tail (benchmarks/estimate_coverage.py ce-model, the exact ring, 100
+# repetitions a cell: 85 % covered at 1 000 episodes beyond 40 m, 89 % at 800; 90-97 % from
+# 1 360 at 20 to 40 m): the same least budget as finite differences', measured, not derived.
+CE_MODEL_LEAST = 1360
 MC_BATCH = 1000  # Monte Carlo episodes per batch handed to the executor
 BLOCK = 200  # subset sampling's episodes per batch (see _subset)
 Z95 = 1.959963984540054
@@ -86,8 +91,8 @@ def least_budget(method: str, directions: int, gradient: str = "fd") -> tuple[in
     from harness.search.importance import GRADIENT_SHARE
 
     if method == "ce" and gradient == "model":
-        return 2 * MIN_LEVEL, (f"two levels of {MIN_LEVEL} episodes (the subspace's gradients "
-                               f"are model passes)")
+        return CE_MODEL_LEAST, ("with model gradients, the least budget whose intervals were "
+                                "measured to cover")
     if method == "ce":
         least = max(2 * MIN_LEVEL, math.ceil(CE_GRADIENTS * directions / GRADIENT_SHARE))
         return least, (f"{CE_GRADIENTS} gradients of g, {directions} episodes each, within "

@@ -211,3 +211,16 @@ def test_png_draws_its_path_and_every_thruster(installed, tmp_path):
     labels = [line.get_label() for line in control.lines]
     assert labels == ["east", "west", "north", "south", "box top"]
     close(figures[0])
+
+
+def test_a_robot_whose_default_controller_is_none_of_its_own_is_refused_where_it_is_made():
+    """validate runs a robot's default controller when none is named: "mpc" (the built-in
+    robots') on a robot without one would fail at every check, so it fails where it is
+    defined, naming the field."""
+    import dataclasses
+
+    from harness.robots import FREEFLYER
+
+    with pytest.raises(ValueError, match="default_controller 'mpc'.*none of its controllers"):
+        dataclasses.replace(FREEFLYER, name="other", controllers=("pd",))
+    assert dataclasses.replace(FREEFLYER, name="other", default_controller="pkg:make")

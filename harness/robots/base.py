@@ -146,8 +146,8 @@ class Robot:
         `solve_time` [s] are reported where it has them), raising
         controllers.trajectory.TrajectoryError where the task has none; None: the robot has
         no planner, and its controllers run without a reference.
-      default_controller: what `validate` validates on it when no controller is named (the
-        MPC of the built-in robots).
+      default_controller: what `validate` validates on it when no controller is named: one of
+        `controllers` or a MODULE:FACTORY (the MPC of the built-in robots).
       scenarios: the named scenarios it brings, name -> a function returning the Scenario (a
         robot of another package; the built-in robots' are in harness.scenarios.named).
       planning_model: LinearModel or NonlinearModel.
@@ -202,6 +202,11 @@ class Robot:
         if self.controllers and self.build_controller is None and self.name != "point-mass":
             raise ValueError(f"robot {self.name}: built-in controllers "
                              f"{', '.join(self.controllers)} need build_controller")
+        if ":" not in self.default_controller and self.default_controller not in self.controllers:
+            raise ValueError(f"robot {self.name}: default_controller {self.default_controller!r} "
+                             f"(what validate runs when none is named) is none of its "
+                             f"controllers ({', '.join(self.controllers) or 'none'}); name one "
+                             f"of them or a MODULE:FACTORY")
 
     @property
     def state_dim(self) -> int:

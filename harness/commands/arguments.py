@@ -308,6 +308,9 @@ def _add_tune(parser) -> None:
     parser.add_argument("--study", default="tune", metavar="NAME",
                         help="the study's name in the storage (default tune)")
     parser.add_argument("--json", metavar="PATH", help="also write the result JSON here")
+    parser.add_argument("--html", metavar="DIR", help="also write a report for a browser "
+                        "(index.html: the trials, the best or the Pareto front, the held-out "
+                        "check, Optuna's figures; needs matplotlib; python -m harness view DIR)")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     _add_executor(parser)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from pathlib import Path
 
 from harness import scenarios
@@ -148,9 +149,17 @@ def _requires(args, base, measures) -> tuple[str, ...]:
 def command(args) -> int:
     """Tune, verify on held-out seeds, print and write the result. 0 when done (a study whose
     candidates were all infeasible or refused is still a result: it says so, exit 1)."""
+    started = time.monotonic()
     study, held_out, out = build(args)
-    make_directory(out, label="--out", parents=True)
     json_path = out / "tune.json"
+    if args.html is not None:  # refused now, before any trial runs (and before --out is made)
+        from harness.html_report import check_target
+
+        storage = study.storage.removeprefix("sqlite:///")
+        check_target(args.html, inside={"--json": args.json, "--out": str(out),
+                                        "--storage": storage if storage != study.storage
+                                        else None})
+    make_directory(out, label="--out", parents=True)
     for path in (json_path, *([args.json] if args.json else [])):
         check_writable(path)
     keys = [p.key for p in study.params]
@@ -183,13 +192,22 @@ def command(args) -> int:
             "trials": [trial_record(t) for t in trials], "best": summary["best"],
             "verification": None if verification is None else
             {k: v for k, v in verification.items() if k != "reports"}, "run": summary["run"],
-            "figures": [str(p) for p in figures], "episodes": summary["episodes"]}
+            "figures": [str(p) for p in figures], "episodes": summary["episodes"],
+            "elapsed_s": time.monotonic() - started}
     text = json_text(data)
     write_text(json_path, text)
     if args.json:
         write_text(args.json, text, label="--json")
     written = [json_path, *figures, *([args.json] if args.json else [])]
+    if args.html is not None:
+        from harness.tune.html import write_tune_report
+
+        written.append(write_tune_report(args.html, study=study, trials=trials, best=best,
+                                         verification=verification, held_out=held_out,
+                                         data=data, lines=summary["lines"], figures=figures))
     print(f"wrote {', '.join(map(str, written))}")
+    if args.html is not None:
+        print(f"open {written[-1]} from disk, or: python -m harness view {args.html}")
     return 0 if best else 1
 
 

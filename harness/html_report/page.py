@@ -63,6 +63,11 @@ code { background: #f4f4f4; padding: 0.1em 0.3em; font-size: 0.92em; }
 img { max-width: 100%; border: 1px solid #eee; }
 section.check { border-top: 1px solid #ddd; }
 p.note { color: #555; }
+tr.best td { background: #e8f5e9; font-weight: bold; }
+tr.front td:first-child { border-left: 4px solid #1565c0; }
+tr.pruned td, tr.fail td, tr.infeasible td { color: #777; }
+span.mark { font-weight: bold; color: #1b5e20; }
+pre { background: #f8f8f8; padding: 0.6em; overflow-x: auto; font-size: 0.88em; }
 """
 
 PAGE = string.Template("""<!doctype html>
@@ -77,12 +82,14 @@ PAGE = string.Template("""<!doctype html>
 <body>
 <h1>$title</h1>
 $body
-<p class="note">Recordings: each <code>.rrd</code> link is the file, for the native viewer
-(<code>rerun FILE.rrd</code>); "web viewer" opens it in Rerun's web viewer when this directory is
-served by <code>python -m harness view DIR</code>.</p>
+$note
 </body>
 </html>
 """)
+
+RECORDINGS_NOTE = """<p class="note">Recordings: each <code>.rrd</code> link is the file, for the
+native viewer (<code>rerun FILE.rrd</code>); "web viewer" opens it in Rerun's web viewer when this
+directory is served by <code>python -m harness view DIR</code>.</p>"""
 
 OPEN_PAGE = string.Template("""<!doctype html>
 <html lang="en">
@@ -361,12 +368,16 @@ def _recording_links(entry: dict) -> str:
             f'<a class="web-viewer" href="{_e(entry["open"])}">web viewer</a>')
 
 
-def _write_page(root: Path, title: str, body: str, data: dict) -> None:
+def _write_page(root: Path, title: str, body: str, data: dict, *,
+                recordings: bool = True) -> None:
+    """index.html and report.json; `recordings`: the page's note on opening them (a report
+    without recordings, tune's, has none)."""
     clean, replaced = json_ready({"generator": GENERATOR, **data})
     if replaced:
         clean["non_finite"] = replaced
     (root / MARKER).write_text(json.dumps(clean, indent=1, allow_nan=False) + "\n")
     (root / "index.html").write_text(PAGE.substitute(generator=GENERATOR, title=_e(title),
-                                                     style=STYLE, body=body))
+                                                     style=STYLE, body=body,
+                                                     note=RECORDINGS_NOTE if recordings else ""))
 
 

@@ -38,6 +38,25 @@ def trial_record(trial) -> dict:
             "pid": trial.user_attrs.get("pid")}
 
 
+def trial_state(trial) -> str:
+    """complete, pruned, fail (refused or cut short), or infeasible (complete, a constraint
+    broken): the table's state column."""
+    if trial.state.name == "COMPLETE" and not feasible(trial):
+        return "infeasible"
+    return trial.state.name.lower()
+
+
+def trial_cells(trial, objective_labels: Sequence[str], keys: Sequence[str]) -> list[str]:
+    """One row of the table of trials: number, state, each parameter, each objective (a pruned
+    trial's last running value in parentheses), episodes."""
+    values = list(trial.values) if trial.values else [None] * len(objective_labels)
+    if trial.state.name == "PRUNED" and trial.intermediate_values:
+        values = [f"({_number(trial.intermediate_values[max(trial.intermediate_values)])})"]
+    return [str(trial.number), trial_state(trial), *(_number(trial.params.get(k)) for k in keys),
+            *(v if isinstance(v, str) else _number(v) for v in values),
+            str(trial.user_attrs.get("episodes", 0))]
+
+
 def trials_table(trials: Sequence, objective_labels: Sequence[str],
                  keys: Sequence[str]) -> str:
     """number, state, each parameter, each objective, episodes: the best MAX_TABLE_ROWS of a
@@ -48,17 +67,7 @@ def trials_table(trials: Sequence, objective_labels: Sequence[str],
                                               t.values[0] if t.values else math.inf))
         shown = sorted(ranked[:MAX_TABLE_ROWS], key=lambda t: t.number)
     header = ["trial", "state", *keys, *objective_labels, "episodes"]
-    rows = []
-    for t in shown:
-        state = t.state.name.lower()
-        if t.state.name == "COMPLETE" and not feasible(t):
-            state = "infeasible"
-        values = list(t.values) if t.values else [None] * len(objective_labels)
-        if t.state.name == "PRUNED" and t.intermediate_values:
-            values = [f"({_number(t.intermediate_values[max(t.intermediate_values)])})"]
-        rows.append([str(t.number), state, *(_number(t.params.get(k)) for k in keys),
-                     *(v if isinstance(v, str) else _number(v) for v in values),
-                     str(t.user_attrs.get("episodes", 0))])
+    rows = [trial_cells(t, objective_labels, keys) for t in shown]
     text = text_table([header, *rows])
     if len(trials) > len(shown):
         text += f"\n({len(shown)} of {len(trials)} trials shown, the best; all in the JSON)"

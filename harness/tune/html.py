@@ -289,11 +289,12 @@ def _held_out_figure(root: Path, verification: dict, tuning_values) -> str:
                                                      entry["start_ci"]], strict=True)):
             if value is None or not math.isfinite(value):
                 continue  # broken episodes decided it: the table says so
+            color = ("C2", "C0", "C1")[x]
             if ci is not None:
                 ax.errorbar([x], [value], yerr=[[value - ci[0]], [ci[1] - value]], fmt="o",
-                            capsize=6, color="C0" if x < 2 else "C1")
+                            capsize=6, color=color)
             else:
-                ax.plot([x], [value], "o", color="C2" if x == 0 else "C0")
+                ax.plot([x], [value], "o", color=color)
         ax.set_xticks(range(3), names)
         ax.set_xlim(-0.5, 2.5)
         ax.set_title(entry["objective"], fontsize=10)

@@ -248,3 +248,21 @@ def test_ctrl_c_leaves_no_report_and_an_earlier_one_whole(single, tmp_path, monk
     assert after == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["out", "report"]
     capsys.readouterr()
+
+
+def test_a_study_without_a_feasible_candidate_still_gets_its_page(tmp_path):
+    """Every episode raises (a physics timestep that does not divide the control interval):
+    exit 1, and the page has the trials, no best, and says there is nothing to verify."""
+    argv = ["tune", "mpc-wind", "--sim", "analytic", "--set", "steps=5", "--trials", "2",
+            "--seeds", "2", "--verify-seeds", "2", "--workers", "1", "--quiet", "--param",
+            "sim.timestep=choice[0.003,0.007]", "--seed", "1"]
+    code, out, html = run_tune(argv, tmp_path)
+    assert code == 1
+    data = json.loads((out / "tune.json").read_text())
+    page = page_of(html)
+    rows, classes = page.tables["trials"][1:], page.row_classes["trials"][1:]
+    assert len(rows) == len(data["trials"]) == 2
+    assert not any("best" in c.split() for c in classes)
+    assert all("episodes raised" in row[-1] for row in rows)  # the note says why
+    text = (html / "index.html").read_text()
+    assert "No feasible candidate, nothing to verify" in text and "use-it" not in text

@@ -171,7 +171,7 @@ def check_path(path: str | os.PathLike) -> Path:
     if path.is_dir():
         if not (path / REPORT_MARKER).is_file() or not (path / "index.html").is_file():
             raise ViewError(f"{path} is not a report directory (no {REPORT_MARKER} and "
-                            f"index.html; write one with validate --html or campaign --html)")
+                            f"index.html; write one with validate, campaign or tune --html)")
         problem = report_problem(path)
         if problem is not None:  # served, it would look whole
             raise ViewError(problem)

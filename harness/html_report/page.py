@@ -1,4 +1,5 @@
-"""Static reports a reviewer opens in a browser: `validate --html DIR`, `campaign --html DIR`.
+"""Static reports a reviewer opens in a browser: `validate --html DIR`, `campaign --html DIR`
+(and `tune --html DIR`, harness.tune.html, on this machinery).
 
 DIR holds, all relative so that it opens from disk, from `python -m harness view DIR` and from
 any static web server:
@@ -171,8 +172,8 @@ def report_problem(path: Path) -> str | None:
         data = json.loads(marker.read_text())
     except (OSError, UnicodeDecodeError, ValueError) as error:
         reason = " ".join(str(getattr(error, "strerror", None) or error).split())
-        return (f"{marker} is corrupt ({reason}); write the report again with validate --html "
-                f"or campaign --html")
+        return (f"{marker} is corrupt ({reason}); write the report again with validate, "
+                f"campaign or tune --html")
     if not isinstance(data, dict) or data.get("generator") != GENERATOR:
         return (f"{marker} was not written by this harness's report (no generator "
                 f"{GENERATOR!r}); write the report again")

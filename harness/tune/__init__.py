@@ -20,6 +20,7 @@ One idea a module, each importing only those above it:
   study      Study, run_study: Optuna's RDB storage, sampler and pruner, resumable, shared
   verify     verification_seeds, best_trials, verify: the held-out paired comparison
   report     the table of trials, the summary's lines, Optuna's figures
+  html       `--html DIR`: the study as a page (harness.html_report's machinery)
 Optuna is imported where it is used, never at import time: `python -m harness --help` stays
 fast (tests/test_startup.py).
 """

@@ -147,7 +147,8 @@ def _spec_section(study, held_out, trials, data) -> str:
             ["trials", _e(f"{len(trials)}: " + ", ".join(f"{v} {k}" for k, v in counts.items()))],
             ["episodes", _e(f"{episodes['tuning']} tuning, {episodes['saved_by_pruning']} "
                             f"saved by the pruner, {episodes['verification']} held out")],
-            ["wall time", _e(f"{data['elapsed_s']:.1f} s (this run of the command)")],
+            ["wall time", _e(f"{data['elapsed_s']:.1f} s (this run: the study and the held-out "
+                             f"check)")],
             ["storage", f"<code>{_e(study.storage)}</code>, study {_e(study.name)}"]]
     params = _table(["parameter", "kind", "range", "as given"],
                     [[f"<code>{_e(p.key)}</code>", _e(p.kind), _e(_range(p)),
@@ -256,14 +257,14 @@ def _suite_part(verification: dict, tuning: float) -> str:
 
 
 def _figures_section(study, shown: Sequence[str]) -> str:
-    if not shown:
-        return ("<h2>Figures</h2><p>None: fewer than two complete trials (no history to "
-                "draw).</p>")
+    parts = ["<h2>Figures</h2>"]
+    if not any(Path(f).name != "held-out.png" for f in shown):
+        parts.append("<p>No figure of Optuna's: fewer than two complete trials (no history "
+                     "to draw).</p>")
     captions = {"history.png": "Optuna's optimisation history",
                 "importances.png": "Optuna's parameter importances (PED-ANOVA)",
                 "pareto.png": "Optuna's Pareto front",
                 "held-out.png": "the tuning figure against the held-out ones, tuned and start"}
-    parts = ["<h2>Figures</h2>"]
     for relative in shown:
         caption = captions.get(Path(relative).name, Path(relative).stem)
         parts.append(f'<figure><img src="{_e(relative)}" alt="{_e(caption)}">'

@@ -128,6 +128,7 @@ def test_the_figures_are_pngs_and_report_json_says_tune(single):
     assert [t["number"] for t in report["trials"]] == [t["number"] for t in data["trials"]]
     assert report["tuning"]["sampler"] == "tpe" and report["tuning"]["held_out_seeds"] == [3, 6]
     assert sorted(p.name for p in html.parent.iterdir()) == ["out", "report"]  # no scratch
+    assert sorted(p.name for p in html.iterdir()) == ["figures", "index.html", "report.json"]
 
 
 def test_view_serves_the_tune_report(single):

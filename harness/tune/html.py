@@ -19,6 +19,8 @@ from pathlib import Path
 
 from harness.html_report.page import (
     FIGURES,
+    OPEN,
+    RECORDINGS,
     VERDICT_CLASS,
     _badge,
     _building,
@@ -69,6 +71,8 @@ def write_tune_report(directory: str | os.PathLike, *, study, trials: Sequence, 
                     {"kind": "tune", "target": _target(study), **report, "trials": records,
                      "tuning": _tuning(study, held_out), "figures": shown},
                     recordings=False)
+        for empty in (RECORDINGS, OPEN):  # made for every report; a study records nothing
+            (root / empty).rmdir()
     return Path(directory) / "index.html"
 
 

@@ -158,7 +158,7 @@ def _spec_section(study, held_out, trials, data) -> str:
                     [[f"<code>{_e(p.key)}</code>", _e(p.kind), _e(_range(p)),
                       f"<code>{_e(p.text)}</code>"] for p in study.params], table_id="params")
     return ("<h2>What was tuned</h2>" + params
-            + _table(["", ""], rows, table_id="study"))
+            + _table(["setting", "value"], rows, table_id="study"))
 
 
 def _trials_section(study, trials, marks, best) -> str:
@@ -183,7 +183,7 @@ def _trials_section(study, trials, marks, best) -> str:
         said = (f"The Pareto front: {len(best)} trial{'s' if len(best) != 1 else ''} marked "
                 f"<i>front</i>; trial {best[0].number}, its best on {_e(labels[0])}, is the one "
                 f"verified (highlighted)." if best else "No feasible candidate: no front.")
-    return (f"<h2>Trials</h2><p>Every trial, in order: {said} A pruned trial's value is its "
+    return (f"<h2>Trials</h2><p>Every trial, in order. {said} A pruned trial's value is its "
             f"running statistic when it was dropped, in parentheses.</p>" + table)
 
 

@@ -233,7 +233,8 @@ def _scenario_part(verification: dict, tuning_values) -> str:
         numeric=set(range(1, 9))) + (
         "<p class=\"note\">The tuning figure is the best of many candidates on the same seeds "
         "(the winner's curse makes it optimistic); a held-out figure worse than it is the "
-        "over-fitting. The paired difference is the median of the per-seed differences with "
+        "over-fitting (a gap above 0 for an objective minimised, below 0 for one maximised). "
+        "The paired difference is the median of the per-seed differences with "
         "its BCa interval.</p>")
 
 

@@ -34,7 +34,7 @@ def test_falsify_gives_no_first_order_probability_when_the_nominal_weather_fails
     assert data["first_order_probability"] is None and data["outcome"] == "nominal fails"
 
 
-@pytest.mark.parametrize("episodes, says", [(250, "left unspent"), (995, "raise --budget")])
+@pytest.mark.parametrize("episodes, says", [(250, "left unspent"), (1395, "raise --budget")])
 def test_estimate_says_raise_the_budget_only_when_it_was_spent(capsys, monkeypatch, episodes,
                                                                says):
     def unreached(evaluator, **kwargs):
@@ -43,7 +43,7 @@ def test_estimate_says_raise_the_budget_only_when_it_was_spent(capsys, monkeypat
 
     monkeypatch.setattr(estimate_module, "estimate", unreached)
     assert main(["estimate", "lqr-wind", "--sim", "analytic", "--set", "steps=5", "--fails",
-                 "final_position_error > 3", "--budget", "1000", "--workers", "1", "--quiet",
+                 "final_position_error > 3", "--budget", "1400", "--workers", "1", "--quiet",
                  "--out", "e"]) == 0
     out = capsys.readouterr().out
     assert says in out and ("raise --budget" in out) == (says == "raise --budget"), out

@@ -133,8 +133,8 @@ _FF_WIND = FreeFlyerTask(wind_covariance=[0.25, 0.25, 0.0004])
 _FF_GUSTS = WindConfig(gusts="force", std=(0.01, 0.01), tau=2.0)
 _FF_SIM = SimConfig(model="freeflyer.xml")
 # The MPC's program laid out once as Clarabel data: the same optimum as the CVXPY form to the
-# solver's tolerance, at a median 1.2 ms a call against 8.8 ms here (ff-nominal, measured once
-# on this shared 2-core machine; benchmarks/freeflyer_mpc.py compares the two).
+# solver's tolerance, at a median 0.89 ms a call against 4.05 ms (ff-nominal, 2026-12-21 on
+# this shared 2-core machine; benchmarks/freeflyer_mpc.py compares the two).
 _FF_MPC = FreeFlyerMPCConfig(backend="clarabel")
 
 

@@ -4,7 +4,8 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 
 .PHONY: run test test-oldest test-browser lint bench bench-physics bench-mpc bench-record \
-	bench-campaign bench-failures bench-coverage bench-requirements bench-startup bench-tune figures docs clean
+	bench-campaign bench-freeflyer bench-failures bench-coverage bench-requirements bench-startup \
+	bench-tune figures docs clean
 
 # The stamp re-installs when pyproject.toml changes.
 $(VENV)/.installed: pyproject.toml
@@ -64,6 +65,12 @@ bench-record: $(VENV)/.installed
 bench-campaign: $(VENV)/.installed
 	$(PY) benchmarks/campaign.py
 
+# The free-flyer: SCvx, its MPC's and PD's per-call time, and a 300-episode ff-wind campaign
+# against the physics floor and its episodes' own (~5 min).
+bench-freeflyer: $(VENV)/.installed
+	$(PY) benchmarks/freeflyer_mpc.py
+	$(PY) benchmarks/freeflyer_campaign.py
+
 # Failure search against exact answers and a 4e5-episode Monte Carlo campaign (~15 min).
 bench-failures: $(VENV)/.installed
 	$(PY) benchmarks/failures.py
@@ -85,8 +92,8 @@ bench-startup: $(VENV)/.installed
 bench-tune: $(VENV)/.installed
 	nice $(PY) benchmarks/tune.py
 
-bench: bench-physics bench-mpc bench-record bench-campaign bench-failures bench-coverage bench-requirements \
-	bench-startup bench-tune
+bench: bench-physics bench-mpc bench-record bench-campaign bench-freeflyer bench-failures \
+	bench-coverage bench-requirements bench-startup bench-tune
 
 # The README's pictures of the seed's Figs. 1-3, made by the harness itself.
 figures: $(VENV)/.installed

@@ -42,7 +42,9 @@ def scalars_of(robot: str) -> tuple[str, ...]:
     ROBOT_SCALARS (harness.robot_metrics.summary)."""
     if robot == robots.DEFAULT:
         return SCALARS
-    return tuple(n for n in SCALARS if n not in POINT_MASS_SCALARS) + ROBOT_SCALARS
+    turns = robots.get(robot).drawing.heading is not None  # else no heading error is reported
+    return tuple(n for n in SCALARS if n not in POINT_MASS_SCALARS) + tuple(
+        n for n in ROBOT_SCALARS if turns or n != "final_heading_error")
 # Where the physics is the planning model, a hold's conformance residual is rounding: each RK4
 # step of a double integrator under a constant push is exact in arithmetic, and its four stages
 # round position and velocity a few times (~4 eps of the state's scale a step), the ZOH

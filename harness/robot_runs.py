@@ -53,7 +53,13 @@ def controller_factory(scenario: Scenario, plan) -> Callable[[], object] | None:
     robot = robots.get(scenario.robot)
     if scenario.controller not in robot.controllers:
         return None
-    return robot.build_controller(scenario.controller, scenario, plan)
+    factory = robot.build_controller(scenario.controller, scenario, plan)
+    instance = not isinstance(factory, type) and callable(getattr(factory, "act", None))
+    if not callable(factory) or instance:  # a controller itself, not what makes one
+        raise ValueError(f"robot {robot.name}: build_controller({scenario.controller!r}, ...) "
+                         f"must return a function making a fresh controller (e.g. its class), "
+                         f"got {type(factory).__name__}")
+    return factory
 
 
 def departures(scenario: Scenario) -> tuple[str, ...]:

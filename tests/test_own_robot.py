@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -224,3 +225,60 @@ def test_a_robot_whose_default_controller_is_none_of_its_own_is_refused_where_it
     with pytest.raises(ValueError, match="default_controller 'mpc'.*none of its controllers"):
         dataclasses.replace(FREEFLYER, name="other", controllers=("pd",))
     assert dataclasses.replace(FREEFLYER, name="other", default_controller="pkg:make")
+
+
+@pytest.mark.parametrize("change, said", [
+    ({"position": (0, 7)}, "position must be two different state indices (0 to 3)"),
+    ({"position": (0, 0)}, "position must be two different state indices"),
+    ({"controls": tuple(robots.Channel(n, "N") for n in ("x", "west", "north", "south"))},
+     "'x' names two of its state and control channels"),
+])
+def test_a_robot_defined_wrong_is_refused_where_it_is_made(installed, change, said):
+    import dataclasses
+
+    import thrusterbot
+
+    with pytest.raises(ValueError, match=re.escape(said)):
+        dataclasses.replace(thrusterbot.ROBOT, **change)
+
+
+@pytest.mark.parametrize("change, said", [
+    ({"goal_error": lambda x, goal: float(np.linalg.norm(x - goal))},
+     "goal_error(x, goal) must return the state's error, 4 numbers"),
+    ({"goal_error": lambda x, goal: (x - goal)[:2]}, "got shape (2,)"),
+    ({"control_set": robots.Box(0.0, "f_max")}, "give the limit as a number"),
+    ({"build_controller": lambda name, scenario, plan: object.__new__(
+        type("Made", (), {"act": lambda self, t, x: None, "reset": lambda self, task: None}))},
+     "must return a function making a fresh controller"),
+])
+def test_what_a_robots_functions_return_is_checked_before_an_episode(installed, monkeypatch,
+                                                                      capsys, change, said):
+    """A goal error of the wrong shape would score the wrong number (a scalar, or the position
+    alone as the state's error); a limit named as a field RobotTask lacks, or a controller
+    where its factory belongs, would raise mid-command: each is one line before any episode."""
+    import dataclasses
+
+    import thrusterbot
+
+    robots.names()  # the installed robots loaded, then this one's variant in its place
+    monkeypatch.setitem(robots._plugins, "thrusterbot",
+                        dataclasses.replace(thrusterbot.ROBOT, **change))
+    assert main(["run", "thrusterbot-wind", "--no-record"]) == 2
+    err = capsys.readouterr().err
+    assert said in err and err.count("\n") == 1 and "Traceback" not in err, err
+
+
+def test_a_check_on_a_metric_the_robot_does_not_report_is_refused(installed, tmp_path):
+    """thrusterbot has no heading and no point-mass cost: a check judging either would see
+    no value in any episode and end INCONCLUSIVE (exit 0) after running them all."""
+    from harness.errors import SuiteError
+    from harness.validate import load_suite
+
+    for metric in ("final_heading_error", "realised_cost"):
+        suite = tmp_path / f"{metric}.toml"
+        suite.write_text(f'[[check]]\nname = "c"\nscenario = "thrusterbot-wind"\n'
+                         f'metric = "{metric}"\nstatistic = "median"\ncomparator = "<="\n'
+                         f'threshold = 1\nseeds = 5\n')
+        with pytest.raises(SuiteError, match=f"unknown metric '{metric}'; known \\(runs of "
+                                             f"robot thrusterbot report\\)"):
+            load_suite(suite)

@@ -226,14 +226,22 @@ def robot_summary_text(result: Run, data: dict) -> str:
 
 
 def robot_comparison_table(runs: list[Run], reports: list[dict]) -> str:
-    """`compare`'s table for runs of one robot other than the point mass."""
+    """`compare`'s table for runs of one robot other than the point mass (its heading row only
+    where it has a heading; units its channels')."""
+    robot = robots.get(runs[0].scenario.robot)
+    position = robot.states[robot.position[0]].unit
+    unit = robot.controls[0].unit
+    heading = [("final heading error [deg]",
+                lambda r: _number(r["final_heading_error"], ".4g"))] \
+        if robot.drawing.heading is not None else []
     rows = [
         ("controller", lambda r: r["controller"]),
         ("plant", lambda r: r["sim"]),
-        ("final position error [m]", lambda r: _number(r["final_position_error"], ".4g")),
-        ("final heading error [deg]", lambda r: _number(r["final_heading_error"], ".4g")),
-        ("fuel [N s]", lambda r: f"{r['fuel']:.4g}"),
-        ("max thrust [N]", lambda r: f"{r['max_control']:.4g}"),
+        (f"final position error [{position}]",
+         lambda r: _number(r["final_position_error"], ".4g")),
+        *heading,
+        (f"fuel [{unit} s]", lambda r: f"{r['fuel']:.4g}"),
+        (f"max control [{unit}]", lambda r: f"{r['max_control']:.4g}"),
         ("box violations", lambda r: str(r["bound_violation_steps"])),
         ("median solve [ms]", lambda r: _ms(r["solve_ms"]["median"]).removesuffix(" ms")),
         ("solver failures", lambda r: str(r["solver_failures"])),

@@ -187,9 +187,21 @@ class Robot:
 
     def __post_init__(self):
         if 2 * len(self.joints) != len(self.states):
-            raise ValueError(f"robot {self.name}: {len(self.states)} states need "
-                             f"{len(self.states) // 2} joints (qpos then qvel), got "
-                             f"{len(self.joints)}")
+            raise ValueError(f"robot {self.name}: its state is the qpos then the qvel of its "
+                             f"joints, 2 states a joint: {len(self.joints)} joints need "
+                             f"{2 * len(self.joints)} states, got {len(self.states)}")
+        names = [c.name for c in (*self.states, *self.controls)]
+        repeated = sorted({n for n in names if names.count(n) > 1})
+        if repeated:
+            raise ValueError(f"robot {self.name}: {repeated[0]!r} names two of its state and "
+                             f"control channels; give each its own name (requirements and "
+                             f"trajectory files read them by name)")
+        n = len(self.states)
+        if len(self.position) != 2 or len(set(self.position)) != 2 or not all(
+                isinstance(i, int) and 0 <= i < n for i in self.position):
+            raise ValueError(f"robot {self.name}: position must be two different state indices "
+                             f"(0 to {n - 1}) of its position in the plane, got "
+                             f"{self.position!r}")
         if len(self.actuators) != len(self.controls):
             raise ValueError(f"robot {self.name}: {len(self.controls)} controls need as many "
                              f"actuators, got {len(self.actuators)}")

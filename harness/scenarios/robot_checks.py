@@ -56,6 +56,20 @@ def _check_sizes(scenario, robot: robots.Robot) -> None:
     if not hasattr(task, "steps"):
         raise ValueError(f"robot {robot.name}'s task is a {type(task).__name__}, which has no "
                          f"`steps`: give its scenarios a harness.robots.RobotTask")
+    try:
+        robot.control_set.describe(task)
+    except AttributeError as error:  # a limit named as a field the task does not have
+        raise ValueError(f"robot {robot.name}: its control set's limit is read from the task "
+                         f"({error}); a {type(task).__name__} has no such field: give the "
+                         f"limit as a number, e.g. Box(0.0, 1.5)") from None
+    try:
+        error = np.asarray(robot.goal_error(task.x_start, task.x_goal), dtype=float)
+    except Exception as raised:  # the robot's own function: say whose it is
+        raise ValueError(f"robot {robot.name}: goal_error(x_start, x_goal) raised "
+                         f"{type(raised).__name__}: {raised}") from None
+    if error.shape != (n,):
+        raise ValueError(f"robot {robot.name}: goal_error(x, goal) must return the state's "
+                         f"error, {n} numbers (angles wrapped), got shape {error.shape}")
 
 
 def check_robot(scenario) -> None:

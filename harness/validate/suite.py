@@ -13,12 +13,11 @@ from typing import Any
 from harness import robots, scenarios
 from harness.campaign import MAX_EPISODES, check_size
 from harness.errors import SuiteError
-from harness.metrics import ROBOT_SCALARS
+from harness.metrics import scalars_of
 from harness.requirements import requirement_of
 from harness.seeds import count_problem, seed_problem, seed_range
 from harness.validate.check import (
     COMPARATORS,
-    METRICS,
     PROBABILITY,
     PROBABILITY_FIELDS,
     PROBABILITY_ONLY,
@@ -176,13 +175,15 @@ def _check(label: str, entry: dict[str, Any], requirements: dict[str, Requiremen
     if entry["scenario"] not in scenarios.names():
         raise SuiteError(f"{label}: field 'scenario': unknown scenario {entry['scenario']!r}; "
                          f"known: {', '.join(scenarios.names())}")
-    # A robot with a heading and thrusters (the free-flyer) scores those too.
-    known = METRICS + (ROBOT_SCALARS if scenarios.get(entry["scenario"]).robot
-                       != robots.DEFAULT else ())
+    # What the scenario's robot's runs report (the free-flyer's heading and fuel too; another
+    # robot's no point-mass cost): a check on any other metric would judge nothing.
+    robot = scenarios.get(entry["scenario"]).robot
+    known = scalars_of(robot)
     if not isinstance(entry["metric"], str) or (entry["metric"] not in known
                                                 and requirement_of(entry["metric"]) is None):
+        whose = "" if robot == robots.DEFAULT else f" (runs of robot {robot} report)"
         raise SuiteError(f"{label}: field 'metric': unknown metric {entry['metric']!r}; "
-                         f"known: {', '.join(known)}, requirement:NAME")
+                         f"known{whose}: {', '.join(known)}, requirement:NAME")
     if entry["statistic"] not in STATISTICS:
         raise SuiteError(f"{label}: field 'statistic': {entry['statistic']!r} is not one of "
                          f"{', '.join(STATISTICS)}")

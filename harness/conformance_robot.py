@@ -29,6 +29,12 @@ from harness.plants.mujoco_robot import RobotPlant
 # h 0.02 m / I ~ 1.3e-4, all far beyond it.
 FD_EPS = 1e-6
 ROUNDING = 1e-9
+# The planning model's own step Jacobians against central differences of its own step (a
+# robot's author writes f and its Jacobians apart: a wrong Jacobian would otherwise be blamed
+# on the MJCF). Their error is eps^2 |third derivative of the step| / 6 ~ 1e-13 plus rounding
+# 2.2e-16 |x| / eps ~ 2e-10 of the state's scale; 1e-8 of the larger of 1 and the state's
+# scale leaves fifty times that, and a Jacobian 1 % off moves a 1 ms step's B by ~1e-2 h / m.
+SELF_TOLERANCE = 1e-8
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,7 +125,9 @@ def check(plant: RobotPlant, task, points=None) -> RobotConformance:
     h = model.opt.timestep
     planning = robot.planning_model
     checked, worst = [], {}  # worst departure per actuator column and per A entry
-    for x, u in points or default_points(task, robot):
+    points = points or default_points(task, robot)
+    inconsistent = _self_check(robot, task, points, h)
+    for x, u in points:
         A_mj, B_mj = _mujoco_jacobians(plant, model, x, u)
         _, A_d, B_d = planning.step_jacobians(x, u, h, task)
         A_c, B_c = planning.jacobians(x, u, task)
@@ -142,8 +150,10 @@ def check(plant: RobotPlant, task, points=None) -> RobotConformance:
                     f"A[{robot.states[i].name}, {robot.states[j].name}] MuJoCo "
                     f"{A_mj[i, j]:.6g}, model {A_d[i, j]:.6g} (tolerance {tolerance:.2g}) "
                     f"{where}"))
-    # The actuators first (what to fix), then the state entries they move.
-    findings = [text for key, (_, text) in sorted(worst.items(), key=lambda kv: kv[0][0] != "B")]
+    # The actuators first (what to fix), then the state entries they move; where the model's
+    # Jacobians are not its own step's, that alone (MuJoCo's departures from them say nothing).
+    findings = inconsistent or [
+        text for key, (_, text) in sorted(worst.items(), key=lambda kv: kv[0][0] != "B")]
     low, high = robot.control_set.low, robot.control_set.high(task)
     for j, actuator in enumerate(plant.actuators):
         limited = bool(model.actuator_ctrllimited[actuator])
@@ -153,6 +163,35 @@ def check(plant: RobotPlant, task, points=None) -> RobotConformance:
                             f"{span.tolist() if limited else 'unlimited'} is not the control "
                             f"set [{low:g}, {high:g}]")
     return RobotConformance(robot=robot.name, points=tuple(checked), findings=tuple(findings))
+
+
+def _self_check(robot: robots.Robot, task, points, h: float) -> list[str]:
+    """Where the planning model's step Jacobians depart from central differences of its own
+    step (SELF_TOLERANCE): one finding per matrix, naming the worst column."""
+    planning, found = robot.planning_model, {}
+    for x, u in points:
+        x, u = np.asarray(x, dtype=float), np.asarray(u, dtype=float)
+        after, A_d, B_d = planning.step_jacobians(x, u, h, task)
+        tolerance = SELF_TOLERANCE * max(1.0, float(np.abs(after).max()))
+        for name, analytic, size in (("A", A_d, len(x)), ("B", B_d, len(u))):
+            columns = []
+            for e in FD_EPS * np.eye(size):
+                ahead = planning.step(x + e, u, h, task) if name == "A" else \
+                    planning.step(x, u + e, h, task)
+                behind = planning.step(x - e, u, h, task) if name == "A" else \
+                    planning.step(x, u - e, h, task)
+                columns.append((ahead - behind) / (2 * FD_EPS))
+            gaps = np.abs(np.column_stack(columns) - analytic).max(axis=0)
+            j = int(np.argmax(gaps))
+            if gaps[j] > tolerance and name not in found:
+                what = (f"actuator {robot.actuators[j]!r}" if name == "B"
+                        else f"state {robot.states[j].name}")
+                found[name] = (f"the planning model's {name} is not its own step's: the column "
+                               f"of {what} departs from central differences of its f by "
+                               f"{gaps[j]:.3g} (tolerance {tolerance:.2g}) at x={_vector(x)} "
+                               f"u={_vector(u)}; fix the robot's jacobians (the MJCF is not "
+                               f"judged against a model at odds with itself)")
+    return list(found.values())
 
 
 def report_text(result: RobotConformance) -> str:

@@ -282,3 +282,26 @@ def test_a_check_on_a_metric_the_robot_does_not_report_is_refused(installed, tmp
         with pytest.raises(SuiteError, match=f"unknown metric '{metric}'; known \\(runs of "
                                              f"robot thrusterbot report\\)"):
             load_suite(suite)
+
+
+def test_check_model_blames_a_wrong_jacobian_not_the_mjcf(installed, monkeypatch, capsys):
+    """The robot's Jacobian of east's thrust 10 % off its own f: check-model says the planning
+    model is at odds with itself, naming east, rather than that the MJCF's east departs."""
+    import dataclasses
+
+    import thrusterbot
+
+    def jacobians(x, u, task):
+        A, B = thrusterbot.jacobians(x, u, task)
+        B = B.copy()
+        B[..., :, 0] *= 1.1
+        return A, B
+
+    wrong = robots.continuous_model(thrusterbot.f, jacobians, thrusterbot.disturbance_matrix)
+    robots.names()
+    monkeypatch.setitem(robots._plugins, "thrusterbot",
+                        dataclasses.replace(thrusterbot.ROBOT, planning_model=wrong))
+    assert main(["check-model", "--scenario", "thrusterbot-nominal"]) == 1
+    out = capsys.readouterr().out
+    assert "the planning model's B is not its own step's: the column of actuator 'east'" in out
+    assert "its direction, position or gear" not in out  # the MJCF is not blamed

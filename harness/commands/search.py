@@ -287,8 +287,9 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
     least, why = least_budget(method, directions(space(scenario).layout).shape[1], mode)
     if budget < least:
         raise ValueError(f"--budget {budget} is too small for a trustworthy interval by "
-                         f"--method {method} on {name}: {least} at least ({why}), or "
-                         f"--method mc")
+                         f"--method {method} on {name}: {least} at least ({why}); or "
+                         + ("--method subset (from 400) or mc (any)" if method == "ce"
+                            else "--method mc (any)"))
     if level_size is not None and method == "mc":
         raise ValueError("--level-size is for --method ce and subset; plain Monte Carlo has "
                          "no levels")
@@ -309,8 +310,9 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
                 outputs.plan(path)
         shape = layout(scenario)
         if not quiet:
-            print(f"estimate {name}: P({fails}) on {scenario.sim.plant} ({scenario.controller}) by "
-                  f"{method}, {budget} episodes at most, {shape.n_active} normals",
+            print(f"estimate {name}: P({_event(fails)}) on {scenario.sim.plant} "
+                  f"({scenario.controller}) by {method}, {budget} episodes at most, "
+                  f"{shape.n_active} normals",
                   file=sys.stderr)
         started = time.perf_counter()
         with flags_named(EXECUTOR_FLAGS), open_executor(workers=workers, dask=dask,
@@ -332,7 +334,7 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
         # Only plain Monte Carlo draws by frequency: the other methods aim at the failures.
         aimed = "" if "plain Monte Carlo" in found.method else (
             " (drawn where failures are likely, not by frequency)")
-        lines = [f"estimate {name}: P({fails})", head,
+        lines = [f"estimate {name}: P({_event(fails)})", head,
                  f"  {found.episodes} episodes, {found.failures_seen} failed{aimed}, "
                  f"{elapsed:.1f} s; {found.method}"
                  + ("" if not evaluator.model_passes else
@@ -340,6 +342,12 @@ def estimate_command(*, name: str, fails: str, overrides=(), sim=None, controlle
                  f"  wrote {parts.directory}"]
         _say(lines, data, json_path)
         return 0
+
+
+def _event(fails: str) -> str:
+    """What P is of: the failure as --fails says it, a requirement's as its breaking (the
+    bare name would read as the probability that it holds)."""
+    return f"{fails} broken" if fails.startswith("requirement:") else fails
 
 
 def _estimate_head(found, budget: int) -> str:
@@ -356,7 +364,8 @@ def _estimate_head(found, budget: int) -> str:
                 f"episodes were left unspent, so a larger --budget alone would not help; "
                 f"{found.failures_seen} failed)")
     return (f"  P < {found.probability:.3g} (not an estimate: the levels the budget holds did "
-            f"not reach the failure domain; raise --budget)")
+            f"not reach the failure domain, and the {found.failures_seen} failures seen on the "
+            f"way are too few to estimate from; raise --budget)")
 
 
 def _number(value) -> str:

@@ -56,7 +56,7 @@ def _registry() -> dict[str, Robot]:
     if _plugins is None:
         from importlib.metadata import entry_points
 
-        found = {}
+        found, owners = {}, {}
         for point in entry_points(group=GROUP):
             where = f"robot entry point {point.name!r} ({point.value}"
             if point.dist is not None:
@@ -70,10 +70,12 @@ def _registry() -> dict[str, Robot]:
             if not isinstance(robot, Robot):
                 raise PluginError(f"{where}: is a {type(robot).__name__}, not a "
                                   f"harness.robots.Robot")
-            if robot.name in _BUILTIN or robot.name in found:
-                raise PluginError(f"{where}: robot name {robot.name!r} is taken; give it "
-                                  f"another")
-            found[robot.name] = robot
+            taken = ("a built-in robot" if robot.name in _BUILTIN else
+                     f"entry point {owners[robot.name]!r}" if robot.name in found else None)
+            if taken is not None:
+                raise PluginError(f"{where}: robot name {robot.name!r} is taken by {taken}; "
+                                  f"give it another")
+            found[robot.name], owners[robot.name] = robot, point.name
         _plugins = found
     return {**_BUILTIN, **_plugins}
 

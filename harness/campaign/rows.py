@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from harness import robots
 from harness.campaign.version import current, version_text
 from harness.errors import one_line
 from harness.experiment import Setup, run_seed
@@ -19,7 +20,7 @@ from harness.metrics import flatten_metrics, report
 from harness.parallel.setups import count_episodes, episodes_on, limit_blas, setup_for
 from harness.scenarios import Configuration
 
-SUCCESS_RADIUS = 0.5  # m: the report's "close to the goal"
+SUCCESS_RADIUS = robots.POINT_MASS.arrives_radius  # m (0.5): the report's "close to the goal"
 # Columns that name a row rather than measure it; metrics that share a name get a "run_" prefix.
 IDENTITY = ("config", "config_hash", "scenario", "controller", "sim", "seed")
 # Control-rate arrays kept per episode: the path for the recording, the solve times for the

@@ -225,8 +225,10 @@ def _add_campaign(campaign) -> None:
     campaign.add_argument("--allow-version-mix", action="store_true",
                           help="with --resume: continue a DIR written by other code (refused "
                           "otherwise); column code_version says which code wrote each row")
-    campaign.add_argument("--radius", type=float, default=0.5, metavar="R",
-                          help="success radius around the goal in m (default 0.5)")
+    campaign.add_argument("--radius", type=float, metavar="R",
+                          help="success radius around the goal, in the position's unit "
+                          "(default: the robot's arrives radius: 0.5 m for the point mass, "
+                          "5 cm for the free-flyer)")
     campaign.add_argument("--no-record", action="store_true",
                           help="write no campaign.rrd")
     campaign.add_argument("--png", action="store_true", help="also write the ECDF of the final "

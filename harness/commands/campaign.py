@@ -10,6 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from controllers.trajectory import TrajectoryError
+from harness import robots
 from harness.campaign.dataset import (
     LOCK,
     MANIFEST,
@@ -22,7 +23,6 @@ from harness.campaign.dataset import (
 )
 from harness.campaign.directory import default_directory
 from harness.campaign.progress import Progress
-from harness.campaign.rows import SUCCESS_RADIUS
 from harness.campaign.schedule import CampaignResult, check_budgets, check_size, run_campaign
 from harness.commands.preamble import check_executor_options, refuse_inside
 from harness.errors import PROG, ParameterError, flags_named
@@ -44,7 +44,7 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             sweeps: Sequence[str] = (), overrides: Sequence[str] = (), sim: str | None = None,
             controller: str | None = None, requires: Sequence[str] = (),
             workers: int | None = None, dask: str | None = None,
-            out: str | None = None, resume: bool = False, radius: float = SUCCESS_RADIUS,
+            out: str | None = None, resume: bool = False, radius: float | None = None,
             record: bool = True, png: bool = False, json_path: str | None = None,
             quiet: bool = False, html: str | None = None, allow_version_mix: bool = False,
             worker_timeout: float = WORKER_TIMEOUT) -> int:
@@ -55,11 +55,13 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
     """
     with flags_named(FLAGS):
         seed_span = seed_range(first_seed, seeds)
-        if not (math.isfinite(radius) and radius > 0):
+        if radius is not None and not (math.isfinite(radius) and radius > 0):
             raise ParameterError(f"`radius` must be a number > 0, got {radius}")
         parsed = [parse_sweep(s) for s in sweeps]
         configs = configurations(names, sweeps=parsed, overrides=overrides, sim=sim,
                                  controller=controller, requires=requires)
+        if radius is None:  # the robot's own "close to the goal" (a campaign flies one robot)
+            radius = robots.get(configs[0].scenario.robot).arrives_radius
         check_size(len(configs), seed_span)
         check_executor_options(workers, dask, worker_timeout)
         _workers_note(workers, dask)

@@ -34,4 +34,5 @@ POINT_MASS = Robot(
     planning_model=LinearModel(double_integrator),
     goal_error=_goal_error,
     drawing=Drawing(outline=((-0.1, -0.1), (0.1, -0.1), (0.1, 0.1), (-0.1, 0.1))),
+    arrives_radius=0.5,  # m: the seed report's "close to the goal", a campaign's success radius
 )

@@ -166,8 +166,10 @@ def plan_manoeuvre(task: FreeFlyerTask, config: SCvxConfig | None = None) -> Man
     K = config.intervals
     substeps = task.steps // K
     if substeps * K != task.steps:
-        raise ValueError(f"intervals must divide the task's {task.steps} control intervals, "
-                         f"got {K}")
+        raise ValueError(f"{K} intervals must divide the task's {task.steps} control "
+                         f"intervals: the duration must be a multiple of {K} x dt = "
+                         f"{K * task.dt:g} s (e.g. {K * task.dt * max(1, round(task.steps / K)):g}"
+                         f" s)")
     dt = task.dt * substeps
     X, U = _initial_guess(task, K)
     cost = _penalised(config, task, X, U, dt, substeps)

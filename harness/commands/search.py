@@ -242,6 +242,10 @@ def _first_order(found) -> str:
     if found.nominal_fails:
         return ("  no first-order probability: the nominal weather (z = 0) already fails, so "
                 "there is no design point to linearise about (`estimate` measures P)")
+    if not found.converged:  # beta bounds the design point's from above, so Phi(-beta) below
+        return (f"  first-order probability at least Phi(-beta) = "
+                f"{found.first_order_probability:.3g} (not converged: FORM's approximation at "
+                f"the design point, whose beta is at most this one; `estimate` measures P)")
     return (f"  first-order probability Phi(-beta) = {found.first_order_probability:.3g} "
             f"(FORM's approximation, which can be far off: `estimate` measures it)")
 

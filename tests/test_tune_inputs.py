@@ -156,14 +156,18 @@ def test_a_resumed_study_with_the_same_seed_draws_new_candidates(capsys, tmp_pat
 
 def test_a_free_flyer_metric_is_an_objective_of_the_free_flyer_only(capsys, tmp_path):
     """fuel and final_heading_error are columns of the free-flyer's rows: objectives there
-    (error against fuel, issue 30's front), refused in one line on the point mass."""
+    (error against fuel, issue 30's front), refused in one line on the point mass; and the
+    point mass's own (realised_cost) refused on the free-flyer, whose rows have none."""
     assert parse_objective("median fuel").metric == "fuel"
     assert parse_objective("p90 final_heading_error").direction == "minimize"
-    code = cli.main(["tune", "mpc-wind", "--objective", "median fuel", "--param",
-                     "task.Q=log[0.1,30]", "--out", str(tmp_path / "o")])
-    err = capsys.readouterr().err
-    assert code == 2 and len(err.strip().splitlines()) == 1
-    assert "fuel is measured on the free-flyer's episodes" in err
+    for scenario, metric, param in (("mpc-wind", "fuel", "task.Q=log[0.1,30]"),
+                                    ("ff-wind", "realised_cost",
+                                     "mpc.fuel_weight=log[0.01,100]")):
+        code = cli.main(["tune", scenario, "--objective", f"median {metric}", "--param", param,
+                         "--out", str(tmp_path / scenario)])
+        err = capsys.readouterr().err
+        assert code == 2 and len(err.strip().splitlines()) == 1, err
+        assert f"{metric} is not measured on the episodes of robot" in err, err
 
 
 def test_a_resumed_seed_does_not_meet_another_processes_seed():

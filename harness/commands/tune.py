@@ -10,7 +10,7 @@ from pathlib import Path
 from harness import scenarios
 from harness.errors import PROG, ParameterError, UsageError, flags_named
 from harness.files import check_writable, json_text, make_directory, write_text
-from harness.metrics import ROBOT_SCALARS
+from harness.metrics import scalars_of
 from harness.parallel import open_executor
 from harness.requirements import shipped
 from harness.seeds import seed_range
@@ -100,11 +100,13 @@ def _scenario_problem(args, params):
         raise UsageError(f"unknown scenario {args.scenario!r}; scenarios: "
                          f"{', '.join(scenarios.names())}, or a suite file SUITE.toml")
     base = scenarios.get(args.scenario)
-    robot_only = [m.metric for m in (*objectives, *(c.measure for c in constraints))
-                  if m.metric in ROBOT_SCALARS]
-    if robot_only and base.robot == "point-mass":  # the point mass's rows have no such column
-        raise UsageError(f"{robot_only[0]} is measured on the free-flyer's episodes, and "
-                         f"{args.scenario} flies the point mass")
+    known = scalars_of(base.robot)  # the columns its rows have: no other can be optimised
+    absent = [m.metric for m in (*objectives, *(c.measure for c in constraints))
+              if not m.metric.startswith("requirement:") and m.metric not in known]
+    if absent:
+        raise UsageError(f"{absent[0]} is not measured on the episodes of robot {base.robot}, "
+                         f"which {args.scenario} flies; its metrics: {', '.join(known)}, or "
+                         f"requirement:NAME")
     requires = _requires(args, base, [*objectives, *(c.measure for c in constraints)])
     problem = Problem(scenario=args.scenario, overrides=tuple(args.overrides), sim=args.sim,
                       controller=args.controller, requires=requires)

@@ -142,6 +142,11 @@ def test_a_broken_entry_point_is_named_in_one_line(tmp_path, monkeypatch, capsys
     err = capsys.readouterr().err
     assert "robot entry point 'thrusterbot'" in err and "package thrusterbot" in err
     assert err.count("\n") == 1
+    # list still lists the built-in scenarios, then says what is broken (exit 2).
+    assert main(["list"]) == 2
+    captured = capsys.readouterr()
+    assert "mpc-wind" in captured.out and "ff-wind" in captured.out
+    assert "robot entry point 'thrusterbot'" in captured.err and captured.err.count("\n") == 1
     monkeypatch.setattr(robots, "_plugins", None)
     sys.modules.pop("thrusterbot", None)
 

@@ -2,18 +2,30 @@
 
 from __future__ import annotations
 
+import sys
+
 from harness import robots, scenarios
+from harness.errors import PROG
 from harness.files import json_text
 from harness.scenarios import resolve
 
 
 def command_list(args) -> int:
-    found = [scenarios.get(name) for name in scenarios.names()]
+    """The scenarios; with a broken installed robot, the built-in ones and then, on stderr, what
+    is broken (exit 2: an installation to fix, not one to list around silently)."""
+    try:
+        known, broken = scenarios.names(), None
+    except robots.PluginError as error:
+        known, broken = scenarios.builtin_names(), error
+    found = [scenarios.get(name) for name in known]
     width = max(len(s.name) for s in found)
     robot_width = max(len(s.robot) for s in found)
     for scenario in found:
         print(f"{scenario.name:<{width}}  {scenario.robot:<{robot_width}}  "
               f"{scenario.description}")
+    if broken is not None:
+        print(f"{PROG}: error: {broken}", file=sys.stderr)
+        return 2
     return 0
 
 

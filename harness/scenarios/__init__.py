@@ -34,7 +34,7 @@ from harness.scenarios.configurations import (
     replay_words,
     resolve,
 )
-from harness.scenarios.named import get, names
+from harness.scenarios.named import builtin_names, get, names
 from harness.scenarios.overrides import (
     config_hash,
     settable_keys,
@@ -44,6 +44,7 @@ from harness.scenarios.overrides import (
 
 __all__ = ["AIR_DENSITY", "AIR_VISCOSITY", "BUILTIN_CONTROLLERS", "GUSTS", "INTEGRATORS",
            "LATENCIES", "MAX_CPU_FACTOR", "MODELS_DIR", "PLANTS", "Configuration", "Scenario",
-           "SensorConfig", "SimConfig", "Sweep", "TimingConfig", "WindConfig", "config_hash",
+           "SensorConfig", "SimConfig", "Sweep", "TimingConfig", "WindConfig", "builtin_names",
+           "config_hash",
            "configurations", "get", "names", "parse_sweep", "replay_words", "resolve",
            "settable_keys", "with_overrides", "with_requirements"]

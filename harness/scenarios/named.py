@@ -208,6 +208,12 @@ def names() -> list[str]:
     return list(_all())
 
 
+def builtin_names() -> list[str]:
+    """The scenarios of the built-in robots alone (what `list` still shows when an installed
+    robot's entry point is broken)."""
+    return list(_REGISTRY)
+
+
 def get(name: str) -> Scenario:
     """A fresh default config of the named scenario.
 

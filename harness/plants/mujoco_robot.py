@@ -94,6 +94,14 @@ class RobotPlant:
         self._columns = np.array(robot.wrench_columns)
         self._warnings = self.data.warning.number
         self._phase = 0
+        # Views of qpos and qvel where the joints' addresses are consecutive (slide and hinge
+        # joints in their declared order: the usual MJCF), else the indices themselves.
+        self._contiguous = all(np.array_equal(a, np.arange(a[0], a[0] + len(a)))
+                               for a in (self.qpos, self.qvel))
+        self._qpos_view = slice(self.qpos[0], self.qpos[-1] + 1) if self._contiguous else \
+            self.qpos
+        self._qvel_view = slice(self.qvel[0], self.qvel[-1] + 1) if self._contiguous else \
+            self.qvel
 
     def reset(self, x0: np.ndarray) -> None:
         mujoco.mj_resetData(self.model, self.data)
@@ -117,15 +125,22 @@ class RobotPlant:
         wrench[self._columns] = kick
         states = np.empty((n_steps, self.state_dim))
         n = len(self.qpos)
-        self._warnings[INSTABILITY] = 0  # per hold: MuJoCo's reset sets its count back to 1
+        unstable = self._warnings[INSTABILITY]  # a view of MuJoCo's own counts
+        unstable[:] = 0  # per hold: MuJoCo's reset sets its count back to 1
+        # The loop runs once per physics step: what it reads is looked up once (views where
+        # the joints' addresses are contiguous), and the gusts' pushes are computed for the
+        # whole hold at once (the same products and sums, element by element).
+        push = None if gust is None else self.mass * np.asarray(gust)[:n_steps] + kick[:2]
+        qpos, qvel = data.qpos[self._qpos_view], data.qvel[self._qvel_view]
+        step = mujoco.mj_step
         for j in range(n_steps):
-            if gust is not None:
-                wrench[:2] = self.mass * gust[j] + kick[:2]
-            mujoco.mj_step(model, data)
-            if self._warnings[INSTABILITY].any():
+            if push is not None:
+                wrench[:2] = push[j]
+            step(model, data)
+            if unstable.any():
                 raise Divergence(states[:j].copy(), f"MuJoCo: {last_warning()}")
-            states[j, :n] = data.qpos[self.qpos]
-            states[j, n:] = data.qvel[self.qvel]
+            states[j, :n] = qpos if self._contiguous else data.qpos[self.qpos]
+            states[j, n:] = qvel if self._contiguous else data.qvel[self.qvel]
         self._phase = (self._phase + n_steps) % self.steps_per_interval
         return states
 

@@ -177,3 +177,32 @@ def test_continuous_model_integrates_and_differentiates_a_nonlinear_robot():
                                 for e in np.eye(8)])
         np.testing.assert_allclose(A, A_fd, atol=1e-8)
         np.testing.assert_allclose(B, B_fd, atol=1e-8)
+
+
+def test_a_robots_joints_in_another_order_than_the_mjcfs_give_the_same_physics():
+    """RobotPlant reads qpos and qvel as views where the joints' addresses are consecutive
+    (the usual MJCF) and by index otherwise: the free-flyer with its joints listed yaw, y, x
+    steps the same physics, its states in that order."""
+    import dataclasses
+
+    import numpy as np
+
+    from harness.plants.mujoco_robot import RobotPlant
+    from harness.robots import FREEFLYER
+    from harness.scenarios import MODELS_DIR
+
+    order = [2, 1, 0]  # yaw, y, x
+    states = [FREEFLYER.states[i] for i in order + [3 + i for i in order]]
+    turned = dataclasses.replace(FREEFLYER, name="turned", joints=("yaw", "y", "x"),
+                                 states=tuple(states), position=(2, 1))
+    plants = [RobotPlant(r, MODELS_DIR / "freeflyer.xml", dt=0.1, timestep=0.001)
+              for r in (FREEFLYER, turned)]
+    assert plants[0]._contiguous and not plants[1]._contiguous
+    x0 = np.array([-1.0, 0.5, 0.3, 0.1, -0.05, 0.2])
+    permute = order + [3 + i for i in order]
+    plants[0].reset(x0)
+    plants[1].reset(x0[permute])
+    gust = np.random.default_rng(0).normal(size=(100, 2)) * 0.01
+    u, kick = np.linspace(0, 1.5, 8), np.array([0.2, -0.1, 0.01])
+    ours, theirs = (p.advance(u, kick, 100, gust=gust) for p in plants)
+    np.testing.assert_array_equal(ours[:, permute], theirs)

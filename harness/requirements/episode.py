@@ -15,6 +15,16 @@ from harness.requirements.evaluate import robustness
 from harness.requirements.formula import NAME, Compiled, RequirementError, compile_requirement
 
 
+def _held(values: np.ndarray, n: int, p: int) -> np.ndarray:
+    """(n, k): `values`' first p rows, each held over its physics step, the last repeated for
+    the samples after them (the state after the final step has no control of its own)."""
+    out = np.zeros((n, values.shape[1]))
+    out[:p] = values[:p]
+    if p:
+        out[p:] = values[p - 1]
+    return out
+
+
 def signals(episode, task, *, mass: float) -> dict[str, np.ndarray]:
     """The named signals at physics rate, (p + 1,) each, from an Episode's arrays.
 
@@ -26,11 +36,7 @@ def signals(episode, task, *, mass: float) -> dict[str, np.ndarray]:
     p = len(episode.physics_controls)
 
     def held(values: np.ndarray) -> np.ndarray:
-        out = np.zeros((n, values.shape[1]))
-        out[:p] = values[:p]
-        if p:
-            out[p:] = values[p - 1]
-        return out
+        return _held(values, n, p)
 
     controls = held(episode.physics_controls)
     per_interval = episode.steps_per_interval
@@ -129,11 +135,7 @@ def robot_signals(episode, scenario, robot=None) -> dict[str, np.ndarray]:
          else scenario.sim.timestep)
 
     def held(values: np.ndarray) -> np.ndarray:
-        out = np.zeros((n, values.shape[1]))
-        out[:p] = values[:p]
-        if p:
-            out[p:] = values[p - 1]
-        return out
+        return _held(values, n, p)
 
     controls = held(episode.physics_controls)
     error = robot.goal_error(states, task.x_goal)

@@ -163,3 +163,19 @@ def configuration_of(check: Check, controller: str,
                                       requires=[f"{name}={formula}"
                                                 for name, formula in requirements])
     return configuration
+
+
+def overrides_and_sim(label: str, entry: dict) -> tuple[list[str], str]:
+    """A check table's `overrides` (a list of KEY=VALUE strings) and `sim` (a plant), checked.
+
+    Raises:
+      SuiteError: naming the check and the field.
+    """
+    overrides = entry.get("overrides", [])
+    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
+        raise SuiteError(f"{label}: field 'overrides': expected a list of \"KEY=VALUE\" strings")
+    sim = entry.get("sim", "mujoco")
+    if sim not in scenarios.PLANTS:
+        raise SuiteError(f"{label}: field 'sim': {sim!r} is not one of "
+                         f"{', '.join(scenarios.PLANTS)}")
+    return overrides, sim

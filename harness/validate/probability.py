@@ -29,6 +29,7 @@ from harness.validate.check import (
     Check,
     _finite_number,
     _short,
+    overrides_and_sim,
     resolved,
 )
 from harness.validate.verdicts import Verdict
@@ -77,13 +78,7 @@ def probability_check(label: str, entry: dict[str, Any], requirements) -> Check:
     if budget > MAX_EPISODES:
         raise SuiteError(f"{label}: field 'budget': {budget} is over the limit of "
                          f"{MAX_EPISODES} episodes a search holds")
-    overrides = entry.get("overrides", [])
-    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
-        raise SuiteError(f"{label}: field 'overrides': expected a list of \"KEY=VALUE\" strings")
-    sim = entry.get("sim", "mujoco")
-    if sim not in scenarios.PLANTS:
-        raise SuiteError(f"{label}: field 'sim': {sim!r} is not one of "
-                          f"{', '.join(scenarios.PLANTS)}")
+    overrides, sim = overrides_and_sim(label, entry)
     if "controller" in entry and not (isinstance(entry["controller"], str)
                                       and entry["controller"].strip()):
         raise SuiteError(f"{label}: field 'controller': expected a controller name or "

@@ -27,6 +27,7 @@ from harness.validate.check import (
     _finite_number,
     _robot_of,
     _short,
+    overrides_and_sim,
     resolved,
 )
 from harness.validate.requirements import (
@@ -219,13 +220,7 @@ def _check(label: str, entry: dict[str, Any], requirements: dict[str, Requiremen
     if entry["statistic"] == "paired" and not isinstance(entry.get("against"), str):
         raise SuiteError(f"{label}: field 'against': statistic 'paired' needs the controller "
                          f"to compare with")
-    overrides = entry.get("overrides", [])
-    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
-        raise SuiteError(f"{label}: field 'overrides': expected a list of \"KEY=VALUE\" strings")
-    sim = entry.get("sim", "mujoco")
-    if sim not in scenarios.PLANTS:
-        raise SuiteError(f"{label}: field 'sim': {sim!r} is not one of "
-                         f"{', '.join(scenarios.PLANTS)}")
+    overrides, sim = overrides_and_sim(label, entry)
     check = Check(name=str(entry["name"]), scenario=entry["scenario"], metric=entry["metric"],
                   statistic=entry["statistic"], comparator=entry["comparator"],
                   threshold=float(threshold), seeds=seeds, overrides=tuple(overrides),

@@ -7,6 +7,7 @@ the user typed are one line on stderr and exit code 2, never a traceback.
 from __future__ import annotations
 
 import os
+import select
 import sys
 
 import numpy as np
@@ -33,6 +34,7 @@ ERRORS: tuple[tuple[tuple[type[BaseException], ...], str, int], ...] = (
     ((OSError,), "error", 2),
 )
 INTERRUPTED = 130
+BROKEN_PIPE = 128 + 13  # SIGPIPE's status, as a shell reports a filter cut short
 
 
 def _cmd_run(args) -> int:  # run and compare
@@ -141,20 +143,45 @@ def main(argv: list[str] | None = None) -> int:
         # OpenBLAS threads on 20 x 20 MPC matrices spin the other core and double the solve
         # time (measured 300 vs 174 us); a run is one thread, campaigns add processes.
         with threadpool_limits(limits=1, user_api="blas"):
-            return COMMANDS[args.command](args)
+            code = COMMANDS[args.command](args)
+        sys.stdout.flush()  # a reader gone shows here, in the handlers below, not at exit
+        return code
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted; {outputs.report() or 'no file was written'}",
               file=sys.stderr)
         return INTERRUPTED
+    except BrokenPipeError as error:
+        if not _stdout_gone():  # another pipe (a Dask connection): an error like any other
+            return _report(error, outputs)
+        # The reader went away (`show mpc-wind | head`): as any Unix filter, stop quietly with
+        # SIGPIPE's status. Standard output goes to /dev/null first, or the interpreter's own
+        # flush at exit would raise again ("Exception ignored ... BrokenPipeError").
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return BROKEN_PIPE
     except Exception as error:
-        for types, kind, code in ERRORS:
-            if isinstance(error, types):
-                files = outputs.report()
-                text = " ".join(_message(error).split())  # one line, whatever the message held
-                print(f"{PROG}: {kind}: {text}{f' ({files})' if files else ''}",
-                      file=sys.stderr)
-                return code
-        raise
+        return _report(error, outputs)
+
+
+def _report(error: Exception, outputs: Outputs) -> int:
+    """The error's one line on stderr (with the files written so far) and its exit code; an
+    error no row of ERRORS names is a bug, raised with its traceback."""
+    for types, kind, code in ERRORS:
+        if isinstance(error, types):
+            files = outputs.report()
+            text = " ".join(_message(error).split())  # one line, whatever the message held
+            print(f"{PROG}: {kind}: {text}{f' ({files})' if files else ''}", file=sys.stderr)
+            return code
+    raise error
+
+
+def _stdout_gone() -> bool:
+    """Standard output is a pipe whose reader has closed it (poll reports an error on it)."""
+    try:
+        poll = select.poll()
+        poll.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(events & select.POLLERR for _, events in poll.poll(0))
+    except (AttributeError, ValueError, OSError):  # no poll (Windows), or no real stdout
+        return False
 
 
 def entry() -> None:

@@ -113,6 +113,37 @@ def test_module_entry_point_has_no_traceback():
     assert result.stderr.startswith("python -m harness: error: unknown scenario")
 
 
+@pytest.mark.parametrize("buffered", [True, False])
+def test_a_reader_that_goes_away_stops_it_quietly(buffered):
+    """`show mpc-wind | head -1`: the reader closes the pipe before the command writes; the
+    command stops as a Unix filter does, exit 141 (SIGPIPE's) and nothing on stderr, not
+    "error: Broken pipe" nor Python's "Exception ignored" at exit (where a buffered stdout,
+    Python's default on a pipe, would otherwise meet the closed pipe)."""
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONUNBUFFERED"}
+    if not buffered:
+        env["PYTHONUNBUFFERED"] = "1"
+    read, write = os.pipe()
+    os.close(read)  # gone before anything is written: the first write meets EPIPE
+    with os.fdopen(write, "w") as stdout:
+        result = subprocess.run([sys.executable, "-m", "harness", "show", "mpc-wind"],
+                                stdout=stdout, stderr=subprocess.PIPE, text=True, timeout=60,
+                                env=env)
+    assert (result.returncode, result.stderr) == (141, "")
+
+
+def test_a_broken_pipe_that_is_not_stdout_is_an_error(capsys, monkeypatch):
+    """Another pipe breaking (a Dask connection, say) is an error of the command like any
+    other: one line and exit 2, never the quiet exit of a closed standard output."""
+    import harness.cli as cli
+
+    def broken(args):
+        raise BrokenPipeError(32, "Broken pipe")
+
+    monkeypatch.setitem(cli.COMMANDS, "list", broken)
+    code, out, err = run_cli(capsys, "list")
+    assert code == 2 and err == "python -m harness: error: Broken pipe\n", err
+
+
 def test_physics_rate_bound_check_catches_a_controller_over_a_max(capsys, tmp_path):
     path = tmp_path / "greedy.json"
     code, out, _ = run_cli(capsys, "run", "lqr-wind", "--controller",

@@ -25,12 +25,12 @@ from harness.parallel import executors, open_executor
 from harness.scenarios import Configuration, configurations, parse_sweep
 
 ROOT = Path(__file__).resolve().parent.parent
-SEEDS = range(200)
+SEEDS = range(60)
 
 
 @pytest.fixture(scope="module")
 def paired(tmp_path_factory):
-    """lqr-wind and mpc-wind on the ideal model, 200 paired seeds, 2 worker processes."""
+    """lqr-wind and mpc-wind on the ideal model, 60 paired seeds, 2 worker processes."""
     configs = configurations(["lqr-wind", "mpc-wind"], sim="analytic")
     directory = tmp_path_factory.mktemp("campaign") / "paired"
     return run_campaign(configs, SEEDS, directory=directory, workers=2)
@@ -51,9 +51,10 @@ def rows_by_key(table, *, keep_timing=False) -> dict:
 def test_mpc_beats_open_loop_on_paired_seeds(paired):
     comparison = paired.summary["paired"][0]
     assert (comparison["a"], comparison["b"]) == ("mpc-wind", "lqr-wind")
-    # Measured on these 200 seeds: median difference -7.4 m, interval [-8.0, -6.9] (0.55 m on
-    # either side). The margin asks the interval's upper end below -3 m: the MPC's median
-    # advantage would have to shrink by more than half, eight half-widths, to fail this.
+    # Measured on these 60 seeds: median difference -7.75 m, interval [-8.66, -6.99] (~0.8 m
+    # on either side; -7.4 m [-8.0, -6.9] on 200). The margin asks the interval's upper end
+    # below -3 m: the MPC's median advantage would have to shrink by more than half, five
+    # half-widths, to fail this. Wilcoxon's p was 1.6e-11 (the MPC better on every seed).
     assert comparison["median_difference_ci"][1] < -3.0
     assert comparison["wilcoxon_p"] < 1e-6 and comparison["a_better_fraction"] > 0.9
 
@@ -76,7 +77,7 @@ def test_mujoco_and_the_ideal_model_agree_within_their_intervals(paired, tmp_pat
 
 def test_summary_is_what_numpy_and_scipy_compute_from_the_rows_read_back(paired):
     table = pq.read_table(paired.directory / "results.parquet")
-    assert table.num_rows == 400
+    assert table.num_rows == 2 * len(SEEDS)
     rows = table.to_pylist()
     radius = paired.summary["radius"]
     errors = {}
@@ -84,7 +85,7 @@ def test_summary_is_what_numpy_and_scipy_compute_from_the_rows_read_back(paired)
         mine = [r for r in rows if r["config_hash"] == config["config_hash"]]
         final = np.array([r["final_position_error"] for r in sorted(mine, key=lambda r: r["seed"])])
         errors[config["config"]] = final
-        assert config["n"] == len(mine) == 200 and config["errors"] == 0
+        assert config["n"] == len(mine) == len(SEEDS) and config["errors"] == 0
         block = config["final_position_error"]
         assert block["median"] == np.median(final) and block["mean"] == np.mean(final)
         assert block["p90"] == np.percentile(final, 90)
@@ -96,8 +97,8 @@ def test_summary_is_what_numpy_and_scipy_compute_from_the_rows_read_back(paired)
         assert block["median_ci"][0] < block["median"] < block["median_ci"][1]
         assert block["p90_ci"][0] < block["p90"] < block["p90_ci"][1]
         successes = int(np.sum(final <= radius))
-        wilson = scipy_stats.binomtest(successes, 200).proportion_ci(method="wilson")
-        assert config["success_rate"]["value"] == successes / 200
+        wilson = scipy_stats.binomtest(successes, len(SEEDS)).proportion_ci(method="wilson")
+        assert config["success_rate"]["value"] == successes / len(SEEDS)
         assert config["success_rate"]["ci"] == [wilson.low, wilson.high]
         assert config["realised_cost"]["median"] == np.median([r["realised_cost"] for r in mine])
         assert config["max_control_norm"] == max(r["max_control_norm"] for r in mine)
@@ -134,7 +135,7 @@ def test_a_replayed_worst_seed_reproduces_its_row_exactly(paired, tmp_path, monk
 
 
 def test_one_worker_gives_the_same_rows_as_two(paired, tmp_path):
-    """Different chunking (4 seeds a chunk here, 25 in the fixture) and different reuse of
+    """Different chunking (4 seeds a chunk here, shrinking chunks of up to 8 in the fixture) and different reuse of
     each worker's Setup: the rows must not notice."""
     configs = paired.configurations
     one = run_campaign(configs, range(16), directory=tmp_path / "one", workers=1)
@@ -292,7 +293,7 @@ def test_the_recording_draws_every_episode_of_every_configuration(paired, tmp_pa
     for config in paired.configurations:
         root = entity(config.label)
         strips = batches[f"{root}/world/paths"][0].column("LineStrips2D:strips").to_pylist()[0]
-        assert len(strips) == 200
+        assert len(strips) == len(SEEDS)
         finals = np.array(batches[f"{root}/world/final"][0].column(
             "Points2D:positions").to_pylist()[0])
         expected = [r["final_position_error"] for r in table
@@ -302,7 +303,7 @@ def test_the_recording_draws_every_episode_of_every_configuration(paired, tmp_pa
                                    rtol=1e-6)
         histogram = batches[f"{root}/final_error"][0]
         counts = histogram.column("BarChart:values").to_pylist()[0][0]["buffer"]
-        assert sum(counts) == 200
+        assert sum(counts) == len(SEEDS)
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -82,20 +82,45 @@ def harness_with(tmp_path, planted: str, *argv: str) -> subprocess.CompletedProc
                           text=True, cwd=tmp_path, env=env, timeout=300)
 
 
-def test_a_fast_path_that_loses_inputs_is_refused_before_any_episode(tmp_path):
+def lose_inputs(monkeypatch) -> None:
+    """LOST_INPUTS in this process: enough where the refusal comes before any worker runs."""
+    rolled = MujocoPlant._rolled
+
+    def lost(self, ctrl, force, n_steps):
+        return rolled(self, np.zeros_like(ctrl), np.zeros_like(force), n_steps)
+
+    monkeypatch.setattr(MujocoPlant, "_rolled", lost)
+
+
+def test_a_fast_path_that_loses_inputs_is_refused_before_any_episode(tmp_path, monkeypatch,
+                                                                      capsys):
+    """In the command's own process (the refusal comes before any episode, so before any
+    worker: a campaign's workers, which the fault would not reach, never start); the same
+    refusal through `python -m harness` with the fault planted by sitecustomize is below."""
+    import mujoco
+
+    from harness.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    lose_inputs(monkeypatch)
     out = tmp_path / "camp"
     for argv in (["run", "mpc-wind", "--sim", "mujoco", "--no-record"],
                  ["check-model"],
                  ["campaign", "mpc-wind", "--seeds", "2", "--workers", "1", "--out", str(out)]):
-        result = harness_with(tmp_path, LOST_INPUTS, *argv)
-        assert result.returncode == 2, (argv, result.stdout, result.stderr)
-        lines = result.stderr.strip().splitlines()
-        assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
-        import mujoco
-
+        assert main(argv) == 2, argv
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and "Traceback" not in lines[0], lines
         assert f"MuJoCo {mujoco.__version__}" in lines[0] and "disagree" in lines[0], lines
         assert "mj_step" in lines[0] and "reached" in lines[0], lines  # both results named
     assert not (out / "results.parquet").exists()
+
+
+def test_the_command_refuses_it_with_the_fault_in_its_process(tmp_path):
+    result = harness_with(tmp_path, LOST_INPUTS, "run", "mpc-wind", "--sim", "mujoco",
+                          "--no-record")
+    assert result.returncode == 2, (result.stdout, result.stderr)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and "disagree" in lines[0] and "Traceback" not in result.stderr
 
 
 def test_the_path_check_sees_each_lost_input_alone(monkeypatch):
@@ -118,23 +143,33 @@ def test_the_path_check_sees_each_lost_input_alone(monkeypatch):
     prepare(scenario)  # and the healthy plant is not refused
 
 
-def test_a_fault_the_path_check_misses_is_marked_on_every_command(tmp_path):
-    planted = LOST_INPUTS + UNCHECKED
-    result = harness_with(tmp_path, planted, "run", "mpc-wind", "--sim", "mujoco",
-                          "--no-record", "--json", "run.json", "--strict")
-    assert "NOT CONFORMING" in result.stdout, result.stdout
+def test_a_fault_the_path_check_misses_is_marked_by_run_and_compare(tmp_path, monkeypatch,
+                                                                     capsys):
+    """In the command's process (run and compare start no worker)."""
+    from harness.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    lose_inputs(monkeypatch)
+    monkeypatch.setattr(MujocoPlant, "check_paths", lambda self: None)
+    code = main(["run", "mpc-wind", "--sim", "mujoco", "--no-record", "--json", "run.json",
+                 "--strict"])
+    out, err = capsys.readouterr()
+    assert "NOT CONFORMING" in out, out
     found = json.loads((tmp_path / "run.json").read_text())["conformance"]
     assert found["expected"] is True and found["conforming"] is False, found
     assert found["residual_max"] > 1e6 * found["bound"], found
-    assert result.returncode == 1 and "not its planning model" in result.stderr, result.stderr
+    assert code == 1 and "not its planning model" in err, err
 
-    compare = harness_with(tmp_path, planted, "compare", "lqr-nominal", "mpc-wind",
-                           "--sim", "mujoco", "--no-record")
-    assert compare.returncode == 1, compare.stderr
-    assert "lqr-nominal: NOT CONFORMING" in compare.stdout, compare.stdout  # its plan is lost
-    assert "mpc-wind: NOT CONFORMING" in compare.stdout, compare.stdout
-    assert len(compare.stderr.strip().splitlines()) == 1, compare.stderr
+    assert main(["compare", "lqr-nominal", "mpc-wind", "--sim", "mujoco", "--no-record"]) == 1
+    out, err = capsys.readouterr()
+    assert "lqr-nominal: NOT CONFORMING" in out, out  # its plan is lost
+    assert "mpc-wind: NOT CONFORMING" in out, out
+    assert len(err.strip().splitlines()) == 1, err
 
+
+def test_a_fault_the_path_check_misses_is_marked_by_campaign_and_validate(tmp_path):
+    """Through `python -m harness`, the fault planted in the command and its workers."""
+    planted = LOST_INPUTS + UNCHECKED
     campaign = harness_with(tmp_path, planted, "campaign", "mpc-wind", "--seeds", "2",
                             "--workers", "1", "--out", "camp", "--html", "page")
     assert "NOT CONFORMING: mpc-wind: 2 of 2 episodes" in campaign.stdout, campaign.stdout

@@ -94,7 +94,7 @@ def test_falsify_at_the_least_budget_searches(capsys):
     assert main(["falsify", "lqr-wind", "--sim", "analytic", "--set", "steps=5", "--fails",
                  "final_position_error > 100", "--budget", str(least), "--workers", "1",
                  "--no-record", "--quiet", "--gradient", "fd"]) in (0, 1)
-    assert f"{least} episodes (1 gradient iterations)" in capsys.readouterr().out
+    assert f"{least} episodes (1 gradient iteration)" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("spec", [":", "a:", ":b", ".:x", "os:", "a b:c", "x.:y", "1a:b",

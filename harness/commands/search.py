@@ -225,7 +225,8 @@ def _counts(mode: str, found, elapsed: float) -> str:
            if found.fd_fallbacks else ""))
     first = ("" if found.first_failure_episode is None
              else f"; the first failure was episode {found.first_failure_episode}")
-    return (f"  {found.episodes} episodes ({found.iterations} gradient iterations{passes}) in "
+    iterations = f"{found.iterations} gradient iteration{'' if found.iterations == 1 else 's'}"
+    return (f"  {found.episodes} episodes ({iterations}{passes}) in "
             f"{elapsed:.1f} s{first}; {found.method}")
 
 

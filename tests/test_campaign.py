@@ -135,8 +135,8 @@ def test_a_replayed_worst_seed_reproduces_its_row_exactly(paired, tmp_path, monk
 
 
 def test_one_worker_gives_the_same_rows_as_two(paired, tmp_path):
-    """Different chunking (4 seeds a chunk here, shrinking chunks of up to 8 in the fixture) and different reuse of
-    each worker's Setup: the rows must not notice."""
+    """Different chunking (chunks of 4 seeds down to 1 here, of 8 down to 1 in the fixture)
+    and different reuse of each worker's Setup: the rows must not notice."""
     configs = paired.configurations
     one = run_campaign(configs, range(16), directory=tmp_path / "one", workers=1)
     reference = rows_by_key(paired.rows)

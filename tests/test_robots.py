@@ -134,10 +134,22 @@ def test_a_freeflyer_scenario_refuses_what_fits_only_the_point_mass():
     for assignment, message in (("task.a_max=3", "unknown key 'task.a_max' for robot"),
                                 ("controller=tvlqr", "does not fit robot freeflyer"),
                                 ("sim.plant=analytic", "MuJoCo only"),
-                                ("sim.mass=2", "point-mass key"),
-                                ("sensor.noise_std=0.01", "measures its state exactly")):
+                                ("sim.mass=2", "unknown key 'sim.mass' for robot"),
+                                ("wind.density=1", "unknown key 'wind.density' for robot"),
+                                ("sensor.noise_std=0.01", "unknown key 'sensor.noise_std'")):
         with pytest.raises(ValueError, match=message):
             scenarios.with_overrides(ff, [assignment])
+    # ... and not offered: the keys --set lists for the robot are the ones it takes.
+    keys = scenarios.settable_keys(ff)
+    assert not {"sim.mass", "sim.actuator_tau", "sensor.noise_std", "wind.density"} & set(keys)
+    assert {"sim.timestep", "wind.gusts", "timing.delay_steps"} <= set(keys)
+    # A robot's scenario defined with them (in code, not by --set) is refused by name too.
+    for sim, message in ((dataclasses.replace(ff.sim, mass=2.0), "sim.mass=2 is a point-mass"),
+                         (dataclasses.replace(ff.sim, actuator_tau=0.05), "actuator_tau")):
+        with pytest.raises(ValueError, match=message):
+            dataclasses.replace(ff, sim=sim).check()
+    with pytest.raises(ValueError, match="measures its state exactly"):
+        dataclasses.replace(ff, sensor=dataclasses.replace(ff.sensor, noise_std=0.01)).check()
     with pytest.raises(ValueError, match="pd"):
         dataclasses.replace(scenarios.get("mpc-wind"), controller="pd")
 

@@ -11,6 +11,7 @@ from typing import Any
 
 from controllers.mpc import MPCConfig
 from harness.scenarios.configs import Scenario
+from harness.scenarios.robot_checks import POINT_MASS_SIM
 
 
 def config_hash(scenario: Scenario) -> str:
@@ -37,6 +38,12 @@ def with_requirements(scenario: Scenario, specs: list[str]) -> Scenario:
                                requirements=(*scenario.requirements, *pairs)).check()
 
 
+# Another robot's plant has no physics for these: its mass and thrusters are its MJCF's, it
+# measures its state exactly, and its wind is kicks and force gusts (the air's density and
+# viscosity act only through wind.gusts=air, which only the point mass flies).
+_POINT_MASS_ONLY = frozenset([f"sim.{name}" for name, _ in POINT_MASS_SIM]
+                             + ["sensor.noise_std", "wind.density", "wind.viscosity"])
+
 def settable_keys(scenario: Scenario) -> list[str]:
     keys = []
     for f in dataclasses.fields(scenario):
@@ -53,6 +60,8 @@ def settable_keys(scenario: Scenario) -> list[str]:
                      if not dataclasses.is_dataclass(getattr(value, g.name))]
         else:
             keys.append(f.name)
+    if scenario.robot != "point-mass":  # what the robot's plant has no physics for
+        keys = [k for k in keys if k not in _POINT_MASS_ONLY]
     return keys
 
 

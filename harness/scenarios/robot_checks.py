@@ -11,8 +11,12 @@ from harness import robots
 
 # The point mass's sections' defaults that another robot's plant reads as they are: any other
 # value would be a physics the free-flyer's plant does not model (yet), so it is refused.
-_SIM_IDEAL = (("mass", 1.0), ("mass_scale", 1.0), ("actuator_tau", 0.0), ("thrust_scale", 1.0))
 
+
+# The point mass's plant options another robot has no physics for (its mass and thrusters
+# come from its MJCF), with the value that leaves them out: a robot's scenario must keep these
+# (check_robot), and --set does not offer them (scenarios.overrides).
+POINT_MASS_SIM = (("mass", 1.0), ("mass_scale", 1.0), ("actuator_tau", 0.0), ("thrust_scale", 1.0))
 
 def check_controller(scenario) -> None:
     """The scenario's robot is known and its controller is one of the robot's (or a user's
@@ -86,7 +90,7 @@ def check_robot(scenario) -> None:
     if sim.plant != "mujoco":
         raise ValueError(f"sim.plant={sim.plant}: robot {robot} runs on MuJoCo only (its "
                          f"ideal model is checked against it by check-model instead)")
-    for name, ideal in _SIM_IDEAL:
+    for name, ideal in POINT_MASS_SIM:
         if getattr(sim, name) != ideal:
             raise ValueError(f"sim.{name}={getattr(sim, name):g} is a point-mass key: robot "
                              f"{robot}'s plant takes its mass and thrusters from its MJCF; "

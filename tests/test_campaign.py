@@ -144,6 +144,29 @@ def test_one_worker_gives_the_same_rows_as_two(paired, tmp_path):
         assert row == reference[key], key
 
 
+
+def test_campaigns_run_at_once_give_each_its_own_rows(paired, tmp_path):
+    """run_campaigns (validate's rounds): two campaigns on one executor, their chunks mixed on
+    the workers, each writes its own configuration's rows to its own directory, the rows
+    the one fixture campaign gave; resumed with more seeds, each runs only its new ones."""
+    from harness.campaign import Job, read_rows, run_campaigns
+
+    lqr, mpc = paired.configurations
+    reference = rows_by_key(paired.rows)
+    jobs = [Job((lqr,), range(6), tmp_path / "lqr"), Job((mpc,), range(3), tmp_path / "mpc")]
+    with open_executor(workers=2) as executor:
+        first = run_campaigns(jobs, executor=executor)
+        more = [job._replace(seeds=range(n)) for job, n in zip(jobs, (8, 7), strict=True)]
+        second = run_campaigns(more, executor=executor, resume=True)
+    assert [written for _, written, _, _ in first] == [6, 3]
+    assert [written for _, written, _, _ in second] == [2, 4]
+    for job, (rows, _, _, _) in zip(more, second, strict=True):
+        assert rows.num_rows == len(job.seeds)
+        on_disk = read_rows(job.directory)
+        assert set(on_disk.column("config_hash").to_pylist()) == {job.configs[0].config_hash}
+        for key, row in rows_by_key(rows).items():
+            assert row == reference[key], key
+
 @pytest.mark.dask
 def test_a_dask_local_cluster_gives_the_same_rows(paired, tmp_path):
     with open_executor(dask="local", workers=2) as executor:

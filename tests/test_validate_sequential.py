@@ -381,7 +381,10 @@ def test_a_verdict_says_when_its_rows_did_not_reproduce(tmp_path, monkeypatch):
     import sys
 
     monkeypatch.syspath_prepend(str(Path(__file__).parent))
-    sys.modules.pop("user_controllers", None)
+    # Imported afresh here, and the earlier module put back after: a later test holding
+    # user_controllers' functions must find them in it (validate names a factory by its
+    # module only when importing the module gives back that very function).
+    monkeypatch.delitem(sys.modules, "user_controllers", raising=False)
     suite = tmp_path / "s.toml"
     suite.write_text("""
 [[check]]

@@ -23,8 +23,8 @@ One idea a module, each importing only those above it:
   progress   Progress, on stderr
   chunks     how a configuration's seeds are cut into chunks, and which re-run a seed on a
              fresh controller
-  schedule   run_campaign: chunks to the executor, size checks, a dead worker's retry,
-             CampaignResult
+  schedule   run_campaign (and run_campaigns: several at once on one executor): chunks to
+             the executor, size checks, a dead worker's retry, CampaignResult
   recording  campaign.rrd (imports rerun; not imported here, so a campaign needs no viewer)
 
 The command, `python -m harness campaign`, is harness.commands.campaign.
@@ -46,8 +46,8 @@ _LAZY = {
     **dict.fromkeys(("ARRAYS", "DIVERGED_COLUMNS", "IDENTITY", "PATH", "REPLAYED",
                      "SUCCESS_RADIUS", "episode_row", "error_row", "is_timing",
                      "run_chunk"), "rows"),
-    **dict.fromkeys(("MAX_EPISODES", "CampaignResult", "Interrupted", "check_budgets",
-                     "check_size", "run_campaign"), "schedule"),
+    **dict.fromkeys(("MAX_EPISODES", "CampaignResult", "Interrupted", "Job", "check_budgets",
+                     "check_size", "run_campaign", "run_campaigns"), "schedule"),
 }
 
 
@@ -63,8 +63,8 @@ __all__ = [
     "ARRAYS", "CAMPAIGNS_DIR", "CODE_COLUMN", "DIVERGED_COLUMNS", "FLUSH_ROWS", "FLUSH_SECONDS",
     "IDENTITY", "LOCK", "MANIFEST", "MAX_CHUNK", "MAX_EPISODES", "MAX_SEED", "PATH",
     "RECORDING", "REPLAYED", "REPLAY_EVERY", "RESULTS", "SUCCESS_RADIUS", "SUMMARY",
-    "CampaignResult", "Interrupted", "Manifest", "PartWriter", "Progress", "check_budgets",
+    "CampaignResult", "Interrupted", "Job", "Manifest", "PartWriter", "Progress", "check_budgets",
     "check_size", "chunk_size", "chunk_sizes", "default_directory", "episode_row", "error_row",
     "exclusive", "is_timing", "prepare_directory", "read_rows", "requested_rows",
-    "run_campaign", "run_chunk",
+    "run_campaign", "run_campaigns", "run_chunk",
 ]

@@ -194,6 +194,29 @@ class PartWriter:
         self.rows, self.since = [], None
 
 
+
+class PartWriters:
+    """Several campaigns' PartWriters behind the one interface the scheduler uses: rows go to
+    their campaign's (by index), and it waits for whichever is due first."""
+
+    def __init__(self, writers: Sequence[PartWriter]):
+        self.writers = list(writers)
+
+    def add(self, job: int, rows: Iterable[dict]) -> None:
+        self.writers[job].add(rows)
+
+    def seconds_left(self) -> float | None:
+        waits = [w.seconds_left() for w in self.writers]
+        return min((w for w in waits if w is not None), default=None)
+
+    def due(self) -> bool:
+        return any(w.due() for w in self.writers)
+
+    def flush(self, *, final: bool = False) -> None:
+        for writer in self.writers:
+            if final or writer.due():
+                writer.flush(final=final)
+
 def prepare_directory(directory: Path, configs: Sequence[Configuration], *, resume: bool,
                       allow_version_mix: bool = False) -> tuple[Manifest, set[tuple[str, int]]]:
     """Create or reopen a campaign directory; the (config_hash, seed) pairs already done.

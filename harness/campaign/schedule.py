@@ -23,6 +23,7 @@ from harness.campaign.dataset import (
     FLUSH_ROWS,
     FLUSH_SECONDS,
     PartWriter,
+    PartWriters,
     exclusive,
     prepare_directory,
     requested_rows,
@@ -147,19 +148,10 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
                                 flush_rows=flush_rows, flush_seconds=flush_seconds,
                                 summarize=summarize)
     directory = Path(directory)
-    with contextlib.ExitStack() as stack:
-        if not held:
-            stack.enter_context(exclusive(directory))
-        manifest, done = prepare_directory(directory, configs, resume=resume,
-                                           allow_version_mix=allow_version_mix)
-        started = time.perf_counter()
-        if executor is None:
-            executor = stack.enter_context(open_executor(workers=workers))
-        writer = PartWriter(directory, manifest, sweep_types(configs), flush_rows=flush_rows,
-                            flush_seconds=flush_seconds)
-        deaths = _execute(configs, seeds, done, executor, writer, progress)
-    elapsed = time.perf_counter() - started
-    rows = requested_rows(directory, configs, seeds)
+    (rows, written, elapsed, deaths), = run_campaigns(
+        [Job(configs, seeds, directory)], executor=executor, workers=workers, resume=resume,
+        progress=progress, flush_rows=flush_rows, flush_seconds=flush_seconds,
+        allow_version_mix=allow_version_mix, held=held)
     summary = None
     if summarize:
         # Here, not at the top: workers fork from a server that preloads this package, and need
@@ -167,13 +159,50 @@ def run_campaign(configs: Sequence[Configuration], seeds: Iterable[int], *,
         from harness import stats
 
         summary = stats.summarize(rows, configs, seeds=seeds, radius=radius,
-                                  episodes_run=writer.written, elapsed_s=elapsed)
+                                  episodes_run=written, elapsed_s=elapsed)
         summary |= reproducibility(rows, configs)
     return CampaignResult(directory=directory, configurations=configs, seeds=seeds, rows=rows,
-                          summary=summary, episodes_run=writer.written, elapsed_s=elapsed,
+                          summary=summary, episodes_run=written, elapsed_s=elapsed,
                           worker_deaths=deaths)
 
 
+class Job(NamedTuple):
+    """One campaign of run_campaigns: its configurations on its seeds, in its directory."""
+
+    configs: tuple[Configuration, ...]
+    seeds: range
+    directory: Path
+
+
+def run_campaigns(jobs: Sequence[Job], *, executor: CampaignExecutor | None = None,
+                  workers: int | None = None, resume: bool = False,
+                  progress: Progress | None = None, flush_rows: int = FLUSH_ROWS,
+                  flush_seconds: float = FLUSH_SECONDS, allow_version_mix: bool = False,
+                  held: bool = False) -> list[tuple[pa.Table, int, float, int]]:
+    """Several campaigns, each in its own directory, on one executor at once: their chunks
+    share the workers, so none waits for another's last chunk (validate's rounds: a campaign
+    per configuration, each a few seeds, would otherwise leave workers idle at every end).
+
+    Returns, per job: its requested rows, the episodes run, the wall time of this call, and
+    the chunks whose worker died (the same for every job).
+    """
+    with contextlib.ExitStack() as stack:
+        writers, work = [], []
+        for job in jobs:
+            if not held:
+                stack.enter_context(exclusive(job.directory))
+            manifest, done = prepare_directory(job.directory, job.configs, resume=resume,
+                                               allow_version_mix=allow_version_mix)
+            writers.append(PartWriter(job.directory, manifest, sweep_types(job.configs),
+                                      flush_rows=flush_rows, flush_seconds=flush_seconds))
+            work.append((job.configs, job.seeds, done))
+        started = time.perf_counter()
+        if executor is None:
+            executor = stack.enter_context(open_executor(workers=workers))
+        deaths = _execute(work, executor, PartWriters(writers), progress)
+    elapsed = time.perf_counter() - started
+    return [(requested_rows(job.directory, job.configs, job.seeds), writer.written, elapsed,
+             deaths) for job, writer in zip(jobs, writers, strict=True)]
 
 def reproducibility(rows: pa.Table, configs: Sequence[Configuration]) -> dict:
     """The summary's word on replays and code: per configuration, the seeds whose row did not
@@ -207,43 +236,49 @@ def _as_range(seeds: Iterable[int]) -> range:
     return range(values[0], values[-1] + 1)
 
 
-def _execute(configs: Sequence[Configuration], seeds: range, done: set[tuple[str, int]],
-             executor: CampaignExecutor, writer: PartWriter,
+def _execute(work: Sequence[tuple[Sequence[Configuration], range, set[tuple[str, int]]]],
+             executor: CampaignExecutor, writers: PartWriters,
              progress: Progress | None) -> int:
     """Schedule the chunks not on disk, write rows as they come, re-run a dead worker's once.
+
+    Args:
+      work: per campaign, its configurations, seeds, and the (config_hash, seed) pairs on
+        disk; writers holds its PartWriter at the same index.
 
     Returns the number of chunks whose worker died.
     """
     pending: collections.deque[Chunk] = collections.deque()
-    for config in configs:
-        todo = [s for s in seeds if (config.config_hash, s) not in done]
-        sizes = chunk_sizes(len(todo), executor.workers)
-        checked = replay_chunks(sizes)
-        ends = itertools.accumulate(sizes)
-        pending += [Chunk(config, tuple(todo[end - size:end]), False, k in checked)
-                    for k, (size, end) in enumerate(zip(sizes, ends, strict=True))]
+    asked = 0
+    for job, (configs, seeds, done) in enumerate(work):
+        asked += len(seeds) * len(configs)
+        for config in configs:
+            todo = [s for s in seeds if (config.config_hash, s) not in done]
+            sizes = chunk_sizes(len(todo), executor.workers)
+            checked = replay_chunks(sizes)
+            ends = itertools.accumulate(sizes)
+            pending += [Chunk(config, tuple(todo[end - size:end]), False, k in checked, job)
+                        for k, (size, end) in enumerate(zip(sizes, ends, strict=True))]
     total = sum(len(c.seeds) for c in pending)
     if progress is not None:
-        progress.start(total, skipped=len(seeds) * len(configs) - total,
-                       where=executor.description)
+        progress.start(total, skipped=asked - total, where=executor.description)
     # Two chunks per worker in flight: none idles between chunks, and the queue of arguments
     # and results stays small however many episodes there are.
     limit = 2 * executor.workers
     in_flight: dict[cf.Future, Chunk] = {}
     deaths = 0
     try:
-        deaths = _loop(pending, in_flight, limit, executor, writer, progress)
+        deaths = _loop(pending, in_flight, limit, executor, writers, progress)
     except KeyboardInterrupt:
         # Ctrl-C: keep the chunks that have finished, stop the rest at once (the workers are
         # killed mid-chunk: waiting for them is what a user who pressed Ctrl-C did not ask).
         for future in [f for f in in_flight if f.done() and not f.cancelled()]:
             with contextlib.suppress(Exception):
-                writer.add(future.result())
+                writers.add(in_flight[future].job, future.result())
         executor.abandon()
-        writer.flush(final=True)
-        raise Interrupted(writer.written) from None
+        writers.flush(final=True)
+        raise Interrupted(sum(w.written for w in writers.writers)) from None
     finally:
-        writer.flush(final=True)
+        writers.flush(final=True)
         if progress is not None:
             progress.close()
     return deaths
@@ -255,15 +290,17 @@ class Chunk(NamedTuple):
     Attributes:
       retried: a re-run, seed by seed, after its worker died.
       replay: re-run the last seed on a fresh controller (chunks.replay_chunks).
+      job: which of run_campaigns' campaigns (its writer) the rows are for.
     """
 
     config: Configuration
     seeds: tuple[int, ...]
     retried: bool
     replay: bool
+    job: int = 0
 
 
-def _timeout(writer: PartWriter, executor: CampaignExecutor) -> float | None:
+def _timeout(writer: PartWriters, executor: CampaignExecutor) -> float | None:
     due = writer.seconds_left()
     if executor.live_workers is None:
         return due
@@ -271,7 +308,7 @@ def _timeout(writer: PartWriter, executor: CampaignExecutor) -> float | None:
 
 
 def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: CampaignExecutor,
-          writer: PartWriter, progress: Progress | None) -> int:
+          writer: PartWriters, progress: Progress | None) -> int:
     deaths, idle = 0, None
     while pending or in_flight:
         while pending and len(in_flight) < limit:
@@ -299,7 +336,7 @@ def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: Cam
                 deaths += 1
                 broken |= isinstance(error, BrokenProcessPool)
                 rows = _after_death(chunk, error, pending, progress)
-            writer.add(rows)
+            writer.add(chunk.job, rows)
             if progress is not None and rows:
                 progress.update(len(rows))
         if broken:
@@ -312,7 +349,7 @@ def _loop(pending: collections.deque, in_flight: dict, limit: int, executor: Cam
                 except executor.deaths as error:
                     deaths += 1
                     rows = _after_death(chunk, error, pending, progress)
-                writer.add(rows)
+                writer.add(chunk.job, rows)
                 if progress is not None and rows:
                     progress.update(len(rows))
             executor.restart()
@@ -336,7 +373,8 @@ def _after_death(chunk: Chunk, error: BaseException, pending: collections.deque,
     if progress is not None:
         progress.write(f"campaign: a worker process died running {what} ({one_line(error)}); "
                        f"re-running them once")
-    pending.extendleft(Chunk(config, (seed,), True, False) for seed in reversed(seeds))
+    pending.extendleft(Chunk(config, (seed,), True, False, chunk.job)
+                       for seed in reversed(seeds))
     return []
 
 

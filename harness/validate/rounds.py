@@ -1,12 +1,13 @@
 """Sequential validation: every configuration in rounds of episodes, each check re-judged after
 every round and stopped as soon as its confidence sequence decides it (docs/sequential.md).
 
-A round is run_campaign([configuration], seeds first .. first + n_k - 1, resume=True) in the
-configuration's own directory: resume skips the seeds already there, so a round costs only its
-new episodes, a re-run on the same --out costs none, and the process pool and Dask executors
-work unchanged (one executor for the whole suite). A configuration stops when every check that
-uses it (as its own or as `against`) is decided, or at the largest limit among its undecided
-checks (hard checks and unbounded means: their seeds; the rest: their ceiling).
+A round is a campaign per active configuration, seeds first .. first + n_k - 1, resume=True,
+in the configuration's own directory, all run at once (run_campaigns: their chunks share the
+workers): resume skips the seeds already there, so a round costs only its new episodes, a
+re-run on the same --out costs none, and the process pool and Dask executors work unchanged
+(one executor for the whole suite). A configuration stops when every check that uses it (as
+its own or as `against`) is decided, or at the largest limit among its undecided checks (hard
+checks and unbounded means: their seeds; the rest: their ceiling).
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from harness.campaign import run_campaign
+from harness.campaign import Job, run_campaigns
 from harness.parallel import CampaignExecutor
 from harness.scenarios import Configuration
 from harness.seeds import seed_range
@@ -76,14 +77,17 @@ def validate_sequential(suite: Suite, planned, *, controller: str, seeds: int | 
             active = [h for h in configs if done[h] < limits.get(h, 0)]
             if not active:
                 break
-            for h in active:
-                target = min(done[h] + step, limits[h])
-                result = run_campaign([configs[h]], seed_range(first, target),
-                                      directory=root / h, executor=executor, resume=True,
-                                      summarize=False)
-                tables[h] = result.rows
-                episodes += result.episodes_run
-                done[h] = result.rows.num_rows
+            # Every active configuration's round at once, each its own campaign (its own
+            # directory, resumed): their chunks share the workers, where one campaign after
+            # another left them idle at each one's end (the shipped suite: 28 s against
+            # 13 s of episodes on 2 workers).
+            jobs = [Job((configs[h],), seed_range(first, min(done[h] + step, limits[h])),
+                        root / h) for h in active]
+            ran = run_campaigns(jobs, executor=executor, resume=True)
+            for h, (rows, written, _, _) in zip(active, ran, strict=True):
+                tables[h] = rows
+                episodes += written
+                done[h] = rows.num_rows
             for h in configs:
                 looks[h].append(done[h])
             table = pa.concat_tables(list(tables.values()), promote_options="permissive")

@@ -6,13 +6,14 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import pyarrow as pa
 
-from harness.campaign import REPLAYED, run_campaign
+from harness.campaign import REPLAYED, Job, run_campaigns
 from harness.campaign.schedule import reproducibility
 from harness.parallel import (
     WORKER_TIMEOUT,
@@ -223,16 +224,17 @@ def _validate_fixed(suite: Suite, planned, controller: str, seeds: int | None, d
     for configuration, count in needed.values():
         names = tuple(sorted(name for name, _ in configuration.scenario.requirements))
         by_count.setdefault((count, names), []).append(configuration)
-    tables, episodes = [], 0
-    for (count, names), configs in sorted(by_count.items()):
-        label = f"seeds-{count}" + "".join(f"-{name}" for name in names)
-        where = None if directory is None else Path(directory) / label
-        result = run_campaign(configs, seed_range(suite.first_seed, count),
-                              directory=where, executor=executor, resume=where is not None
-                              and where.exists(), progress=progress)
-        tables.append(result.rows)
-        episodes += result.episodes_run
-    table = pa.concat_tables(tables, promote_options="permissive")
+    with contextlib.ExitStack() as stack:
+        root = Path(directory) if directory is not None else Path(
+            stack.enter_context(tempfile.TemporaryDirectory(prefix="validate-")))
+        # All at once (their chunks share the workers), each campaign resumed where --out
+        # holds it already.
+        jobs = [Job(tuple(configs), seed_range(suite.first_seed, count),
+                    root / (f"seeds-{count}" + "".join(f"-{name}" for name in names)))
+                for (count, names), configs in sorted(by_count.items())]
+        ran = run_campaigns(jobs, executor=executor, resume=True, progress=progress)
+    table = pa.concat_tables([rows for rows, _, _, _ in ran], promote_options="permissive")
+    episodes = sum(written for _, written, _, _ in ran)
     verdicts = tuple(judge(check, table, own, span, other) for check, own, other, span in checks)
     return Report(suite=suite, controller=controller, verdicts=verdicts,
                   elapsed_s=time.perf_counter() - started, episodes=episodes, fixed=True,

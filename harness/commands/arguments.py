@@ -270,7 +270,8 @@ def _add_tune(parser) -> None:
     parser.add_argument("--param", dest="params", action="append", default=[], required=True,
                         metavar="KEY=KIND[...]", help="a config key to tune: KEY=float[LO,HI], "
                         "log[LO,HI] (LO > 0), int[LO,HI] or choice[V1,V2,...] (repeatable; any "
-                        "--set key)")
+                        "--set key); a weight's diagonal by the robot's channels: "
+                        "'task.Q[px,py]=log[0.01,100]'")
     parser.add_argument("--objective", dest="objectives", action="append", default=[],
                         metavar="'[maximise] STAT METRIC'", help="what to minimise: STAT one of "
                         "median, mean, p90, p99, max, min of a campaign column or "

@@ -65,9 +65,9 @@ def build(args) -> tuple[Study, range | None, Path]:
         held_out = (None if args.verify_seeds == 0 else
                     verification_seeds(seeds, args.verify_seeds, args.verify_first_seed))
         if is_suite(args.scenario):
-            problem, objectives, constraints = _suite_problem(args, params)
+            problem, objectives, constraints, params = _suite_problem(args, params)
         else:
-            problem, objectives, constraints = _scenario_problem(args, params)
+            problem, objectives, constraints, params = _scenario_problem(args, params)
         name = Path(args.scenario).stem if is_suite(args.scenario) else args.scenario
         out = Path(args.out) if args.out else TUNE_DIR / name
         sampler = args.sampler or ("nsga2" if len(objectives) > 1 else "tpe")
@@ -110,8 +110,8 @@ def _scenario_problem(args, params):
     requires = _requires(args, base, [*objectives, *(c.measure for c in constraints)])
     problem = Problem(scenario=args.scenario, overrides=tuple(args.overrides), sim=args.sim,
                       controller=args.controller, requires=requires)
-    check_space(params, problem.configuration(()).scenario, overrides=args.overrides)
-    return problem, objectives, constraints
+    params = check_space(params, problem.configuration(()).scenario, overrides=args.overrides)
+    return problem, objectives, constraints, params
 
 
 def _suite_problem(args, params):
@@ -129,8 +129,8 @@ def _suite_problem(args, params):
                              f"requirements; leave {flag} out")
     problem = SuiteProblem(load_suite(args.scenario), controller=args.controller,
                            overrides=tuple(args.overrides))
-    problem.check(params)
-    return problem, (LeastMargin(text=f"least margin {args.scenario}"),), ()
+    params = problem.check(params)
+    return problem, (LeastMargin(text=f"least margin {args.scenario}"),), (), params
 
 
 def _requires(args, base, measures) -> tuple[str, ...]:
@@ -164,7 +164,7 @@ def command(args) -> int:
     make_directory(out, label="--out", parents=True)
     for path in (json_path, *([args.json] if args.json else [])):
         check_writable(path)
-    keys = [p.key for p in study.params]
+    keys = [p.name for p in study.params]
     labels = [m.label for m in study.objectives]
 
     def progress(_, trial):

@@ -12,7 +12,10 @@ and the winner verified on seeds the study never saw.
                           verification_seeds(study.seeds, 100), executor=executor)
 
 One idea a module, each importing only those above it:
-  space      Param, parse_param, check_space: `--param KEY=KIND[...]`, checked up front
+  channels   a weight's diagonal by the robot's channel names (`task.Q[px,py]=...`), the
+             parameters on one matrix combined into one assignment
+  space      Param, parse_param, check_space: `--param KEY=KIND[...]`, checked up front (and
+             channels bound to their starting matrix: pass Study the params it returns)
   objective  Measure, Constraint, parse_objective, parse_constraint: a statistic of a
              campaign column over a candidate's rows
   rounds     Problem (the scenario every candidate shares), evaluate: a candidate's seeds in

@@ -93,7 +93,8 @@ def _marks(study, best) -> dict[int, str]:
 
 def _tuning(study, held_out) -> dict:
     """What was tuned, as data: the space, objectives, constraints, sampler, pruner, seeds."""
-    return {"params": [{"text": p.text, "key": p.key, "kind": p.kind, "low": p.low,
+    return {"params": [{"text": p.text, "name": p.name, "key": p.key,
+                        "channels": list(p.channels), "kind": p.kind, "low": p.low,
                         "high": p.high, "choices": list(p.choices)} for p in study.params],
             "objectives": [{"text": m.text, "label": m.label, "direction": m.direction}
                            for m in study.objectives],
@@ -155,14 +156,14 @@ def _spec_section(study, held_out, trials, data) -> str:
                              f"check)")],
             ["storage", f"<code>{_e(study.storage)}</code>, study {_e(study.name)}"]]
     params = _table(["parameter", "kind", "range", "as given"],
-                    [[f"<code>{_e(p.key)}</code>", _e(p.kind), _e(_range(p)),
+                    [[f"<code>{_e(p.name)}</code>", _e(p.kind), _e(_range(p)),
                       f"<code>{_e(p.text)}</code>"] for p in study.params], table_id="params")
     return ("<h2>What was tuned</h2>" + params
             + _table(["setting", "value"], rows, table_id="study"))
 
 
 def _trials_section(study, trials, marks, best) -> str:
-    keys = [p.key for p in study.params]
+    keys = [p.name for p in study.params]
     labels = [m.label for m in study.objectives]
     rows, classes = [], []
     for t in trials:

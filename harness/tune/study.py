@@ -25,7 +25,7 @@ from harness.errors import ParameterError
 from harness.parallel import CampaignExecutor
 from harness.tune.objective import Constraint, Measure
 from harness.tune.rounds import CandidateRefused
-from harness.tune.space import Param
+from harness.tune.space import Param, candidate
 
 SAMPLERS = ("tpe", "cmaes", "nsga2")
 PRUNERS = ("median", "none")
@@ -107,6 +107,10 @@ def check_options(study: Study) -> None:
         if isinstance(value, bool) or not isinstance(value, int) or value < (name == "trials"):
             raise ParameterError(f"`{name}` must be an integer >= {int(name == 'trials')}, "
                                  f"got {value!r}")
+    unbound = [p.text for p in study.params if p.channels and not p.start]
+    if unbound:
+        raise ParameterError(f"`param` {unbound[0]!r}: its channels have no starting matrix; "
+                             f"give Study the parameters check_space returns")
     if study.round_size is not None and study.round_size < 1:
         raise ParameterError(f"`round` must be >= 1, got {study.round_size}")
 
@@ -248,7 +252,7 @@ def run_study(study: Study, *, executor: CampaignExecutor, on_trial=None):
 
     def objective(trial):
         trial.set_user_attr("pid", os.getpid())
-        assignments = [p.assignment(p.suggest(trial)) for p in study.params]
+        assignments = candidate(study.params, trial)
         trial.set_user_attr("assignments", assignments)
         try:
             values, violations, episodes = study.problem.scores(

@@ -56,16 +56,20 @@ class SuiteProblem:
         return {"suite": str(self.suite.path), "controller": self.controller,
                 "overrides": list(self.overrides)}
 
-    def check(self, params: Sequence[Param]) -> None:
+    def check(self, params: Sequence[Param]) -> tuple[Param, ...]:
         """Every parameter settable, and each end of its range accepted, in every check's
         scenario (as the check's own overrides and the fixed ones leave it).
+
+        Returns:
+          the parameters as check_space binds them; channels must start from the same matrix
+          in every check (one candidate's assignment goes to all of them).
 
         Raises:
           ParameterError: naming `param` and the check.
         """
         from harness.errors import ParameterError
 
-        seen = set()
+        seen, resolved, first = set(), None, None
         for check in self.suite.checks:
             if (check.scenario, check.overrides) in seen:
                 continue
@@ -73,9 +77,19 @@ class SuiteProblem:
             start = scenarios.with_overrides(scenarios.get(check.scenario),
                                              [*check.overrides, *self.overrides])
             try:
-                check_space(params, start, overrides=(*check.overrides, *self.overrides))
+                bound = check_space(params, start, overrides=(*check.overrides, *self.overrides))
             except ParameterError as error:
                 raise ParameterError(f"{error} (in check {check.name!r})") from None
+            if resolved is None:
+                resolved, first = bound, check.name
+            for mine, theirs in zip(bound, resolved, strict=True):
+                if mine.start != theirs.start:
+                    raise ParameterError(f"`param` {mine.text!r}: {mine.key} starts as "
+                                         f"{[list(r) for r in mine.start]} in check "
+                                         f"{check.name!r} but {[list(r) for r in theirs.start]}"
+                                         f" in {first!r}; one candidate's matrix goes to every "
+                                         f"check: --set {mine.key}, or tune it whole")
+        return resolved
 
     def report(self, assignments: Sequence[str], seeds: range, *,
                executor: CampaignExecutor) -> Report:

@@ -102,7 +102,7 @@ def _cmd_validate(args) -> int:
                             json_path=args.json, out=args.out, quiet=args.quiet,
                             fixed=args.fixed, max_seeds=args.max_seeds,
                             round_size=args.round_size, html=args.html,
-                            worker_timeout=args.worker_timeout)
+                            worker_timeout=args.worker_timeout, overrides=args.overrides)
 
 
 def _cmd_tune(args) -> int:

@@ -247,6 +247,10 @@ def _add_validate(check_suite) -> None:
                              help="the controller under test (default mpc)")
     check_suite.add_argument("--seeds", type=int, metavar="N",
                              help="every check's seeds instead of the suite's")
+    check_suite.add_argument("--set", dest="overrides", action="append", default=[],
+                             metavar="KEY=VALUE", help="override a config key of the "
+                             "controller under test, after each check's own (repeatable; a "
+                             "check's reference controller keeps the suite's values)")
     _add_executor(check_suite)
     check_suite.add_argument("--junit", metavar="PATH", help="also write a JUnit XML report "
                              "(one testcase per check) for CI")
@@ -314,6 +318,10 @@ def _add_tune(parser) -> None:
     parser.add_argument("--html", metavar="DIR", help="also write a report for a browser "
                         "(index.html: the trials, the best or the Pareto front, the held-out "
                         "check, Optuna's figures; needs matplotlib; python -m harness view DIR)")
+    parser.add_argument("--validate", nargs="?", const="", metavar="SUITE.toml",
+                        help="after the held-out check, validate the tuned values as "
+                        "overrides of the controller under test (default: the shipped suite "
+                        "of the scenario's robot); a scenario tune only")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     _add_executor(parser)
 

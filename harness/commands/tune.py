@@ -153,6 +153,7 @@ def command(args) -> int:
     candidates were all infeasible or refused is still a result: it says so, exit 1)."""
     started = time.monotonic()
     study, held_out, out = build(args)
+    suite = _validation_suite(args, study)
     json_path = out / "tune.json"
     if args.html is not None:  # refused now, before any trial runs (and before --out is made)
         from harness.html_report import check_target
@@ -181,6 +182,9 @@ def command(args) -> int:
             if held_out is not None and best:
                 verification = _verify(study, best[0].user_attrs["assignments"], held_out,
                                        executor)
+            validated = (None if suite is None or not best else
+                         _validate_tuned(suite, study.problem, best[0].user_attrs["assignments"],
+                                         executor))
     except KeyboardInterrupt:
         print(f"{PROG}: the finished trials are in {study.storage}; the same command resumes "
               f"the study", file=sys.stderr)
@@ -189,12 +193,18 @@ def command(args) -> int:
     print(trials_table(trials, labels, keys))
     summary = _summary(study, trials, best, verification, held_out)
     print("\n".join(summary["lines"]))
+    if validated is not None:
+        from harness.validate.report import table_text
+
+        print(f"\nvalidate {suite.path} with the tuned values (the controller under test):")
+        print(table_text(validated))
     figures = write_figures(optuna_study, out, labels=labels)
     data = {"spec": study.spec(), "storage": study.storage, "study": study.name,
             "trials": [trial_record(t) for t in trials], "best": summary["best"],
             "verification": None if verification is None else
             {k: v for k, v in verification.items() if k != "reports"}, "run": summary["run"],
             "figures": [str(p) for p in figures], "episodes": summary["episodes"],
+            "validated": None if validated is None else validated.to_dict(),
             "elapsed_s": time.monotonic() - started}
     text = json_text(data)
     write_text(json_path, text)
@@ -211,6 +221,42 @@ def command(args) -> int:
     if args.html is not None:
         print(f"open {written[-1]} from disk, or: python -m harness view {args.html}")
     return 0 if best else 1
+
+
+def _validation_suite(args, study: Study):
+    """--validate's suite, loaded and checked against the start before any trial runs: the
+    fixed overrides must resolve in every check (the tuned keys are the space's, which
+    check_space resolved on the scenario)."""
+    if args.validate is None:
+        return None
+    if not isinstance(study.problem, Problem):
+        raise UsageError(f"--validate with a suite ({args.scenario}): a suite tune validates "
+                         f"every candidate already; leave --validate out")
+    from harness.validate import load_suite
+    from harness.validate.run import plan
+    from harness.validate.suite import shipped_suite_of
+
+    scenario = study.problem.configuration(()).scenario
+    suite = load_suite(args.validate or shipped_suite_of(scenario.robot))
+    try:
+        plan(suite, _under_test(study.problem), study.problem.overrides)
+    except ValueError as error:
+        raise UsageError(f"--validate {suite.path}: {' '.join(str(error).split())}") from None
+    return suite
+
+
+def _under_test(problem: Problem) -> str:
+    """The controller the study tuned: --controller, else the scenario's."""
+    return problem.controller or problem.configuration(()).scenario.controller
+
+
+def _validate_tuned(suite, problem: Problem, assignments, executor):
+    """validate() of the suite with the tuned values (after the fixed --set) as overrides of
+    the controller under test, on the suite's own seeds and rules."""
+    from harness.validate import validate
+
+    return validate(suite, controller=_under_test(problem),
+                    overrides=(*problem.overrides, *assignments), executor=executor)
 
 
 def _verify(study: Study, assignments, held_out: range, executor) -> dict:

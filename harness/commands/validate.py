@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from harness import robots
 from harness.campaign import MAX_EPISODES
 from harness.campaign.progress import Progress
@@ -12,7 +14,7 @@ from harness.parallel import WORKER_TIMEOUT
 from harness.seeds import count_problem
 from harness.validate.check import configuration_of, controllers_of
 from harness.validate.report import json_report, junit_xml, table_text
-from harness.validate.run import validate
+from harness.validate.run import plan, validate
 from harness.validate.suite import load_suite, under_test_of
 
 # The library's parameters as this command's flags (harness.errors.ParameterError).
@@ -24,7 +26,7 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
             workers: int | None, dask: str | None, junit: str | None, json_path: str | None,
             out: str | None, quiet: bool, html: str | None = None, fixed: bool = False,
             max_seeds: int | None = None, round_size: int | None = None,
-            worker_timeout: float = WORKER_TIMEOUT) -> int:
+            worker_timeout: float = WORKER_TIMEOUT, overrides: Sequence[str] = ()) -> int:
     """`python -m harness validate`: 0 when nothing FAILs, 1 when something does.
 
     Bad input (a malformed suite, an unwritable output, a controller that cannot be loaded)
@@ -47,6 +49,10 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
                 configuration_of(check, name)
         except ValueError as error:
             raise ValueError(f"check {check.name!r}: {error}") from None
+    try:  # and --set in every check, on the configurations it applies to (validate's plan)
+        plan(loaded, under_test, tuple(overrides))
+    except ValueError as error:
+        raise ValueError(f"--set: {' '.join(str(error).split())}") from None
     if under_test not in robots.builtin_controllers():
         from harness.experiment import load_factory
 
@@ -69,7 +75,7 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
         report = validate(loaded, controller=under_test, seeds=seeds, workers=workers,
                           dask=dask, directory=out, progress=None if quiet else Progress(),
                           fixed=fixed, max_seeds=max_seeds, round_size=round_size,
-                          worker_timeout=worker_timeout)
+                          worker_timeout=worker_timeout, overrides=overrides)
     print(table_text(report))
     if json_path is not None:
         write_text(json_path, json_report(report))

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shlex
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -117,11 +118,14 @@ class SuiteProblem:
         return [least_interval_margin(report)], [violation(report)], report.episodes
 
     def run_line(self, assignments: Sequence[str], seed: int) -> str:
-        """Where the tuned values go: validate() from Python (the CLI's validate takes no
-        --set), said as the call."""
-        return (f"harness.validate.validate(load_suite({str(self.suite.path)!r}), controller="
-                f"{(self.controller or under_test_of(self.suite))!r}, overrides="
-                f"{[*self.overrides, *assignments]!r})")
+        """Where the tuned values go: the `validate` command with them as `--set` (the suite's
+        own seeds: `seed` is the held-out check's, which `validate` has no flag for)."""
+        words = ["python", "-m", "harness", "validate", str(self.suite.path)]
+        if self.controller is not None:
+            words += ["--controller", self.controller]
+        for assignment in (*self.overrides, *assignments):
+            words += ["--set", assignment]
+        return shlex.join(words)
 
 
 def least_interval_margin(report: Report) -> float:

@@ -40,6 +40,21 @@ from harness.validate.requirements import (
 # The shipped suites are package data of harness (pyproject's package-data).
 SUITES_DIR = Path(__file__).resolve().parent.parent / "suites"
 DEFAULT_SUITE = SUITES_DIR / "default.toml"
+# Each built-in robot's shipped suite: what `validate` would be run on for its controller.
+ROBOT_SUITES = {"point-mass": DEFAULT_SUITE, "freeflyer": SUITES_DIR / "freeflyer.toml"}
+
+
+def shipped_suite_of(robot: str) -> Path:
+    """The shipped suite of a built-in robot.
+
+    Raises:
+      ValueError: a robot that ships none (another package's), naming the ones that do.
+    """
+    if robot not in ROBOT_SUITES:
+        raise ValueError(f"robot {robot} has no shipped suite (those of "
+                         f"{', '.join(ROBOT_SUITES)} do); name a SUITE.toml")
+    return ROBOT_SUITES[robot]
+
 @dataclass(frozen=True)
 class Suite:
     """Attributes: name (the file's stem), path, checks, first_seed, requirements."""

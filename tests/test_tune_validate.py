@@ -1,0 +1,89 @@
+"""The tuned values through a suite: `validate --set` overrides the controller under test (its
+statistic is the one of the episodes `run --set` gives), a bad `--set` is one line, `tune
+SCENARIO --validate SUITE` validates the best candidate's values, and a suite tune's `use it:`
+line is a `validate` command."""
+
+import json
+import shlex
+
+import numpy as np
+import pytest
+from test_tune import episode_values
+
+from harness import cli
+from harness.tune.suite import SuiteProblem
+from harness.validate import load_suite
+
+SUITE = """
+[defaults]
+first_seed = 0
+sim = "analytic"
+
+[[check]]
+name = "holds on in the wind"
+scenario = "mpc-wind"
+metric = "final_position_error"
+statistic = "median"
+comparator = "<="
+threshold = 1.5
+seeds = 4
+"""
+
+
+@pytest.fixture(scope="module")
+def suite_path(tmp_path_factory):
+    path = tmp_path_factory.mktemp("suite") / "small.toml"
+    path.write_text(SUITE)
+    return path
+
+
+def test_validate_set_overrides_the_controller_under_test(suite_path, tmp_path, capsys):
+    out = tmp_path / "v.json"
+    # R = 1000 I barely pushes: the robot drifts in the wind, several metres against ~1 m.
+    argv = ["validate", str(suite_path), "--fixed", "--workers", "2", "--quiet", "--json",
+            str(out), "--set", "task.R=1000"]
+    assert cli.main(argv) == 1  # the check FAILs with it ...
+    (check,) = json.loads(out.read_text())["checks"]
+    assert check["value"] == pytest.approx(np.median(episode_values(["task.R=1000"],
+                                                                    range(4))), rel=1e-12)
+    assert cli.main(argv[:-2]) == 0  # ... and PASSes without it
+    capsys.readouterr()
+    assert cli.main([*argv[:-1], "task.QQ=1"]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "--set" in err and "task.QQ" in err, err
+
+
+def test_tune_validate_runs_the_suite_on_the_tuned_values(suite_path, tmp_path, capsys):
+    out = tmp_path / "out"
+    argv = ["tune", "mpc-wind", "--sim", "analytic", "--param", "task.R=log[0.5,2]",
+            "--trials", "2", "--seeds", "2", "--verify-seeds", "2", "--workers", "2",
+            "--out", str(out), "--seed", "0", "--quiet", "--pruner", "none", "--validate",
+            str(suite_path)]
+    assert cli.main(argv) == 0
+    printed = capsys.readouterr().out
+    data = json.loads((out / "tune.json").read_text())
+    assert f"validate {suite_path} with the tuned values" in printed
+    assert "holds on in the wind" in printed
+    (check,) = data["validated"]["checks"]
+    tuned = episode_values(data["best"][0]["assignments"], range(check["n"]))
+    assert check["value"] == pytest.approx(np.median(tuned), rel=1e-12)
+
+
+def test_tune_validate_is_refused_with_a_suite_and_a_bad_path(suite_path, tmp_path, capsys):
+    base = ["tune", "--param", "task.R=log[0.5,2]", "--trials", "1", "--seeds", "2",
+            "--out", str(tmp_path / "out")]
+    assert cli.main([*base[:1], str(suite_path), *base[1:], "--validate"]) == 2
+    assert "--validate with a suite" in capsys.readouterr().err
+    assert cli.main([*base[:1], "mpc-wind", *base[1:], "--validate",
+                     str(tmp_path / "none.toml")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert not (tmp_path / "out" / "study.db").exists()
+
+
+def test_a_suite_tunes_use_it_line_is_a_validate_command(suite_path):
+    problem = SuiteProblem(load_suite(suite_path), overrides=("mpc.horizon=12",))
+    line = problem.run_line(["task.Q=[[1.5,0,0,0],[0,1.5,0,0],[0,0,1,0],[0,0,0,1]]"], 40)
+    words = shlex.split(line)
+    assert words[:5] == ["python", "-m", "harness", "validate", str(suite_path)]
+    assert words[5:] == ["--set", "mpc.horizon=12", "--set",
+                         "task.Q=[[1.5,0,0,0],[0,1.5,0,0],[0,0,1,0],[0,0,0,1]]"]

@@ -1,10 +1,12 @@
 """The seed's MPC tuned on mpc-wind, then held to 200 fresh seeds on MuJoCo (issue 30's figure).
 
-    .venv/bin/python benchmarks/tune.py [--trials 150] [--seeds 20] [--verify-seeds 200]
-                                        [--workers 2] [--out DIR]
+    .venv/bin/python benchmarks/tune.py [--space channels|scalar] [--trials 150] [--seeds 20]
+                                        [--verify-seeds 200] [--workers 2] [--out DIR]
 
 Runs, as a user would, `python -m harness tune mpc-wind` (MuJoCo, the scenario's plant) over
-task.Q, task.R, task.Q_terminal (each a number: times I) and mpc.horizon, TPE with the median
+task.Q, task.R, task.Q_terminal and mpc.horizon (`--space scalar`: each weight a number, times
+I; `channels`, the default: Q and Q_terminal by their position and velocity channels, R on
+both controls, over wider ranges), TPE with the median
 pruner in rounds of a quarter of the seeds, then the held-out comparison the command makes:
 the tuned weights and the seed's (Q = 3 I, R = I, Q_terminal = 5 I, N = 10) on the same fresh
 seeds, paired. Prints the held-out median final error of both and their ratio (target
@@ -25,13 +27,22 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-SPACE = ("task.Q=log[0.1,100]", "task.R=log[0.001,10]", "task.Q_terminal=log[0.1,1000]",
-         "mpc.horizon=int[5,30]")
+SPACES = {
+    # The first space measured (0.651x): each weight a number times I.
+    "scalar": ("task.Q=log[0.1,100]", "task.R=log[0.001,10]", "task.Q_terminal=log[0.1,1000]",
+               "mpc.horizon=int[5,30]"),
+    # Position and velocity weighed apart, and Q and R below the scalar space's floors (its
+    # best sat on Q's), as hand-picked weights on the ideal plant suggested might matter.
+    "channels": ("task.Q[px,py]=log[0.001,100]", "task.Q[vx,vy]=log[0.001,100]",
+                 "task.R[ux,uy]=log[0.0001,10]", "task.Q_terminal[px,py]=log[0.1,1000]",
+                 "task.Q_terminal[vx,vy]=log[0.1,1000]", "mpc.horizon=int[5,30]"),
+}
 TARGET_RATIO = 0.6
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--space", choices=tuple(SPACES), default="channels")
     parser.add_argument("--trials", type=int, default=150)
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--verify-seeds", type=int, default=200)
@@ -44,7 +55,7 @@ def main() -> int:
                  str(args.trials), "--seeds", str(args.seeds), "--verify-seeds",
                  str(args.verify_seeds), "--workers", str(args.workers), "--seed", "0",
                  "--out", str(out), "--quiet"]
-        for param in SPACE:
+        for param in SPACES[args.space]:
             words += ["--param", param]
         started = time.perf_counter()
         done = subprocess.run(words, cwd=ROOT, capture_output=True, text=True)
@@ -57,7 +68,8 @@ def main() -> int:
     entry = data["verification"]["objectives"][0]
     paired, episodes = entry["paired"], data["episodes"]
     best = data["best"][0]
-    print(f"\nbest of {len(data['trials'])} trials: {' '.join(best['assignments'])}")
+    print(f"\nspace {args.space}: {' '.join(SPACES[args.space])}")
+    print(f"best of {len(data['trials'])} trials: {' '.join(best['assignments'])}")
     print(f"held-out median final error ({args.verify_seeds} seeds, MuJoCo): tuned "
           f"{entry['tuned']:.3f} m, the seed's weights {entry['start']:.3f} m: ratio "
           f"{entry['ratio']:.3f} (target <= {TARGET_RATIO})")

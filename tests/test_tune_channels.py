@@ -116,3 +116,24 @@ def test_a_study_by_channels_replays_with_run_set(tmp_path, capsys):
     regrouped = [w.replace("task.Q[vx,vy]", "task.Q[vx]") for w in argv]
     assert cli.main(regrouped) == 2
     assert "was made for other params" in capsys.readouterr().err
+
+
+def test_a_suite_refuses_channels_whose_matrix_starts_apart_in_two_checks(tmp_path):
+    from harness.errors import ParameterError
+    from harness.tune.suite import SuiteProblem
+    from harness.validate import load_suite
+
+    check = ('[[check]]\nname = "{name}"\nscenario = "mpc-wind"\nmetric = '
+             '"final_position_error"\nstatistic = "median"\ncomparator = "<="\nthreshold = 2\n'
+             'seeds = 2\n{extra}\n')
+    path = tmp_path / "two.toml"
+    path.write_text(check.format(name="as shipped", extra="")
+                    + check.format(name="lighter Q", extra='overrides = ["task.Q=1"]'))
+    problem = SuiteProblem(load_suite(path))
+    with pytest.raises(ParameterError, match="starts as .* in check 'lighter Q' but .* in "
+                                             "'as shipped'"):
+        problem.check([parse_param("task.Q[px]=log[1,2]")])
+    # The same matrix in both (the fixed --set gives it): accepted, bound to it.
+    fixed = SuiteProblem(load_suite(path), overrides=("task.Q=2",))
+    (param,) = fixed.check([parse_param("task.Q[px]=log[1,2]")])
+    assert param.start == tuple(tuple(2.0 * (i == j) for j in range(4)) for i in range(4))

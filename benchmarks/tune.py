@@ -1,11 +1,11 @@
 """The seed's MPC tuned on mpc-wind, then held to 200 fresh seeds on MuJoCo (issue 30's figure).
 
-    .venv/bin/python benchmarks/tune.py [--space channels|scalar] [--trials 150] [--seeds 20]
+    .venv/bin/python benchmarks/tune.py [--space scalar|channels] [--trials 150] [--seeds 20]
                                         [--verify-seeds 200] [--workers 2] [--out DIR]
 
 Runs, as a user would, `python -m harness tune mpc-wind` (MuJoCo, the scenario's plant) over
 task.Q, task.R, task.Q_terminal and mpc.horizon (`--space scalar`: each weight a number, times
-I; `channels`, the default: Q and Q_terminal by their position and velocity channels, R on
+I, the default; `channels`: Q and Q_terminal by their position and velocity channels, R on
 both controls, over wider ranges), TPE with the median
 pruner in rounds of a quarter of the seeds, then the held-out comparison the command makes:
 the tuned weights and the seed's (Q = 3 I, R = I, Q_terminal = 5 I, N = 10) on the same fresh
@@ -42,7 +42,9 @@ TARGET_RATIO = 0.6
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--space", choices=tuple(SPACES), default="channels")
+    # scalar by default: the space the README's figure is of, and the better held out (0.651x
+    # against channels' 0.808x, 2026-12-21: docs/how-to/tune.md, "Measured").
+    parser.add_argument("--space", choices=tuple(SPACES), default="scalar")
     parser.add_argument("--trials", type=int, default=150)
     parser.add_argument("--seeds", type=int, default=20)
     parser.add_argument("--verify-seeds", type=int, default=200)

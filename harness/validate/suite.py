@@ -55,6 +55,7 @@ def shipped_suite_of(robot: str) -> Path:
                          f"{', '.join(ROBOT_SUITES)} do); name a SUITE.toml")
     return ROBOT_SUITES[robot]
 
+
 @dataclass(frozen=True)
 class Suite:
     """Attributes: name (the file's stem), path, checks, first_seed, requirements."""

@@ -3,8 +3,9 @@ semantics (see the package's docstring)."""
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
-from numba import njit
 
 from harness.requirements.formula import (
     Arith,
@@ -97,9 +98,24 @@ def _window_extreme(x: np.ndarray, lo: int, hi: int | None, *, minimum: bool) ->
     return out
 
 
-@njit(cache=True)
 def _until(left: np.ndarray, right: np.ndarray, lo: int, hi: int, first: int,
-           last: int) -> np.ndarray:  # pragma: no cover (compiled)
+           last: int) -> np.ndarray:
+    """_until_loop, compiled on first use."""
+    return _compiled_until()(left, right, lo, hi, first, last)
+
+
+@functools.cache
+def _compiled_until():
+    # Here, not at the top: numba takes ~0.5 s to import, and only `until` needs it. Every
+    # command imports this module with harness.requirements (a campaign's process to print the
+    # requirements' warnings and to summarise), most without a single `until`.
+    from numba import njit
+
+    return njit(cache=True)(_until_loop)
+
+
+def _until_loop(left: np.ndarray, right: np.ndarray, lo: int, hi: int, first: int,
+                last: int) -> np.ndarray:  # pragma: no cover (compiled)
     """For t in first .. last: max over i in [t+lo, t+hi] (hi < 0: to the end, lo = 0) of
     min(right[i], min left[t .. i-1]); -inf elsewhere (never read)."""
     n = len(left)

@@ -14,8 +14,9 @@
    against the bare physics floor of benchmarks/campaign.py (measured before and after it),
    whose target is <= 1.3 x that floor with everything the command does included.
 4. --phases: one campaign timed from inside, seconds since the process started: the CLI
-   imported, the campaign's code imported, the set-up checked, the fork server ready (the first
-   chunk handed to a worker), the first episode started and done, the outputs written.
+   imported, the campaign's code imported, the set-up checked (_prepare_all in the campaign's
+   process, or _check_setups: the pool's first task), the fork server ready (its first task
+   handed to a worker), the first episode started and done, the outputs written.
 
 Median and spread (min-max) over --runs runs of each. --against DIR runs the same on another
 checkout with this venv (e.g. `git archive <commit> | tar -x -C DIR`: `python -m harness`
@@ -71,8 +72,11 @@ def wrapped(fn, what):
 
 def patch(command):
     stamp("campaign code imported")
-    for name in ("_prepare_all", "run_campaign", "_write_outputs"):
-        setattr(command, name, wrapped(getattr(command, name), name))
+    # _prepare_all: the set-up checked in the campaign's process (before a308df0's successor);
+    # _check_setups: in the pool's first task. Each checkout has one of the two.
+    for name in ("_prepare_all", "_check_setups", "run_campaign", "_write_outputs"):
+        if hasattr(command, name):
+            setattr(command, name, wrapped(getattr(command, name), name))
 
 class Hook:
     def find_spec(self, name, path, target=None):
@@ -89,11 +93,14 @@ class Hook:
 sys.meta_path.insert(0, Hook())
 submit = cfp.ProcessPoolExecutor.submit
 
-def first_submit(self, *args, **kwargs):
-    future = submit(self, *args, **kwargs)
+def first_submit(self, fn, /, *args, **kwargs):
+    # Returns once a worker is forked: the first call waits for the fork server's preload.
+    future = submit(self, fn, *args, **kwargs)
     if not any(s[0] == "fork server ready" for s in stamps):
         stamp("fork server ready")
         stamp("  the fork server's own CPU by then", server_cpu())
+    if fn.__name__ == "run_chunk" and not first_chunk:  # not the pool's set-up check
+        first_chunk.append(future)
         def done(f):
             now = time.time() - T0
             episodes = sum(row["wall_s"] or 0 for row in f.result())
@@ -102,6 +109,7 @@ def first_submit(self, *args, **kwargs):
         future.add_done_callback(done)
     return future
 
+first_chunk = []
 cfp.ProcessPoolExecutor.submit = first_submit
 stamp("python up")
 import harness.cli as cli

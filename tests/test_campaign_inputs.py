@@ -19,8 +19,10 @@ from harness.scenarios import configurations
 def no_episode(monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(schedule, "run_chunk", lambda *a: pytest.fail("an episode ran"))
-    monkeypatch.setattr("harness.commands.campaign.prepare",
-                        lambda s: pytest.fail("a plan was built"))
+    # The set-ups are checked in the pool's first tasks (rows.check_setups): reaching that
+    # check is building a plan.
+    monkeypatch.setattr("harness.commands.campaign._check_setups",
+                        lambda *a: pytest.fail("a plan was built"))
 
 
 @pytest.mark.parametrize("argv, named", [
@@ -117,11 +119,11 @@ def test_a_diverged_episode_is_listed_as_diverged_not_as_a_bound_violation():
 
 
 def test_more_workers_than_cores_is_said(no_episode, capsys, monkeypatch):
-    def stop(scenario):
+    def stop(configs, executor):
         raise ValueError("stopped here")
 
     monkeypatch.setattr("os.cpu_count", lambda: 2)
-    monkeypatch.setattr("harness.commands.campaign.prepare", stop)
+    monkeypatch.setattr("harness.commands.campaign._check_setups", stop)
     assert main(["campaign", "lqr-wind", "--sim", "analytic", "--seeds", "2", "--workers",
                  "12", "--out", "x", "--no-record", "--quiet"]) == 2
     assert "--workers 12 on 2 cores" in capsys.readouterr().err

@@ -9,7 +9,6 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from controllers.trajectory import TrajectoryError
 from harness import robots
 from harness.campaign.dataset import (
     LOCK,
@@ -23,10 +22,10 @@ from harness.campaign.dataset import (
 )
 from harness.campaign.directory import default_directory
 from harness.campaign.progress import Progress
+from harness.campaign.rows import check_setups
 from harness.campaign.schedule import CampaignResult, check_budgets, check_size, run_campaign
 from harness.commands.preamble import check_executor_options, refuse_inside
 from harness.errors import PROG, ParameterError, flags_named
-from harness.experiment import prepare
 from harness.files import check_writable, json_text, write_text
 from harness.parallel import WORKER_TIMEOUT, open_executor
 from harness.requirements import warnings as warnings_of
@@ -66,7 +65,6 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
         check_executor_options(workers, dask, worker_timeout)
         _workers_note(workers, dask)
         check_budgets(configs)  # before a plan is built: task.K=2000000 would not fit
-        _prepare_all(configs)
         # Each requirement's warning once, however many configurations share it.
         for text in dict.fromkeys(w for c in configs for w in warnings_of(c.scenario)):
             print(f"{PROG}: warning: {text}", file=sys.stderr)
@@ -131,6 +129,7 @@ def _run_held(configs: Sequence[Configuration], seed_span: range, directory: Pat
         progress = None if quiet else Progress()
         with open_executor(workers=workers, dask=dask,
                            worker_timeout=worker_timeout) as executor:
+            _check_setups(configs, executor)
             return run_campaign(configs, seed_span, directory=directory, executor=executor,
                                 resume=True, radius=radius, progress=progress,
                                 allow_version_mix=allow_version_mix, held=True)
@@ -184,14 +183,32 @@ def _workers_note(workers: int | None, dask: str | None) -> None:
               file=sys.stderr)
 
 
-def _prepare_all(configs: Sequence[Configuration]) -> None:
+def _check_setups(configs: Sequence[Configuration], executor) -> None:
     """Plans, plants and controller factories fail here (an infeasible a_max, a missing MJCF,
-    a user's factory that cannot be imported) rather than as a column of errors."""
-    for config in configs:
-        try:
-            prepare(config.scenario)
-        except (ValueError, TrajectoryError) as error:
-            raise ValueError(f"{config.label}: {error}") from None
+    a user's factory that cannot be imported) rather than as a column of errors: the pool's
+    first tasks (rows.check_setups), before any episode, so that this process never imports the
+    episode code (CVXPY, numba, MuJoCo: ~1.3 s) that the fork server has loaded already.
+
+    One task a worker, each building every n-th configuration (all of them, each, when there
+    are fewer configurations than workers): the workers build their Setups side by side, and
+    keep them for their first chunks.
+
+    Raises:
+      ValueError: "label: why" of the first configuration, in campaign order, that cannot be
+        set up.
+    """
+    n, m = executor.workers, len(configs)
+    try:
+        found = executor.results([executor.submit(check_setups, configs[i % m::n])
+                                  for i in range(n)])
+    except KeyboardInterrupt:
+        executor.abandon()  # kill the workers mid-plan rather than wait for them
+        raise
+    # Task i checked configurations i % m, i % m + n, ...: its j-th is number i % m + j * n.
+    failed = sorted((i % m + j * n, why) for i, problem in enumerate(found)
+                    if problem is not None for j, why in [problem])
+    if failed:
+        raise ValueError(failed[0][1])
 
 
 def _write_outputs(result: CampaignResult, directory: Path, *, record: bool, png: bool,

@@ -3,9 +3,12 @@ code or names a command-line flag."""
 
 from __future__ import annotations
 
+import contextlib
+import importlib
 import math
 import os
 import sys
+import threading
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -85,6 +88,7 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             from harness.plot import require_matplotlib
 
             require_matplotlib()
+        _import_outputs_early(record=record)
         # DIR is held before anything in it is read, made or removed: a second campaign there
         # is refused as "in use" and touches nothing of the first's.
         with exclusive(directory):
@@ -209,6 +213,26 @@ def _check_setups(configs: Sequence[Configuration], executor) -> None:
                     if problem is not None for j, why in [problem])
     if failed:
         raise ValueError(failed[0][1])
+
+
+def _import_outputs_early(*, record: bool) -> None:
+    """Start importing what the outputs need (harness.stats: SciPy's stats, ~1 s; the
+    recording: Rerun, ~0.7 s) in a thread, once the input is checked: this process then mostly
+    waits, for the fork server's preload and then the episodes, and the imports take that time
+    instead of following the last episode. Only a head start: _write_outputs and run_campaign
+    import the same modules (waiting for this thread's import if it is still under way), and an
+    import that fails here fails there again, with its own message.
+    """
+    names = ["harness.stats", "harness.summary_text",
+             *(["harness.campaign.recording"] if record else [])]
+
+    def load() -> None:
+        for name in names:
+            with contextlib.suppress(Exception):
+                importlib.import_module(name)
+
+    # A daemon: a campaign refused after this (its setups, say) exits without waiting for it.
+    threading.Thread(target=load, name="import-outputs", daemon=True).start()
 
 
 def _write_outputs(result: CampaignResult, directory: Path, *, record: bool, png: bool,

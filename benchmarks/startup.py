@@ -13,10 +13,11 @@
 3. --large N: `campaign mpc-wind --seeds N --workers 2 --no-record` from the command line
    against the bare physics floor of benchmarks/campaign.py (measured before and after it),
    whose target is <= 1.3 x that floor with everything the command does included.
-4. --phases: one campaign timed from inside, seconds since the process started: the CLI
-   imported, the campaign's code imported, the set-up checked (_prepare_all in the campaign's
-   process, or _check_setups: the pool's first task), the fork server ready (its first task
-   handed to a worker), the first episode started and done, the outputs written.
+4. --phases: --runs campaigns timed from inside, seconds since the process started: the fork
+   server started, the CLI imported, the campaign's code imported, the set-up checked
+   (_prepare_all in the campaign's process, or _check_setups: the pool's first tasks), the
+   fork server ready (its first task handed to a worker), the first episode started and done,
+   the outputs written.
 
 Median and spread (min-max) over --runs runs of each. --against DIR runs the same on another
 checkout with this venv (e.g. `git archive <commit> | tar -x -C DIR`: `python -m harness`
@@ -42,12 +43,14 @@ QUICK = {"list": ["list"], "show": ["show", "mpc-wind"], "--help": ["--help"],
          "check-model --help": ["check-model", "--help"]}
 CAMPAIGN = ["campaign", "mpc-wind", "--seeds", "2"]
 
-# Run in the checkout (`python -c`): cli.main with stamps at each phase of a campaign. The
+# Run in the checkout (`python -c`): `python -m harness` (runpy: its __main__, which may start
+# the fork server before it imports the CLI) with stamps at each phase of a campaign. The
 # campaign's own functions are wrapped as harness.commands.campaign is imported (a finder ahead
 # of the others), so that the order of imports is the command line's own.
 PHASES = r"""
-import concurrent.futures.process as cfp, json, os, sys, time
+import concurrent.futures.process as cfp, json, os, runpy, sys, time
 from importlib.machinery import PathFinder
+from multiprocessing import forkserver
 
 T0 = float(os.environ["STARTUP_T0"])
 stamps = []
@@ -80,15 +83,27 @@ def patch(command):
 
 class Hook:
     def find_spec(self, name, path, target=None):
-        if name != "harness.commands.campaign":
+        if name not in ("harness.cli", "harness.commands.campaign"):
             return None
         spec = PathFinder.find_spec(name, path)
         run = spec.loader.exec_module
         def exec_module(module):
             run(module)
-            patch(module)
+            if name == "harness.cli":
+                stamp("harness.cli imported")
+            else:
+                patch(module)
         spec.loader.exec_module = exec_module
         return spec
+
+ensure_running = forkserver.ensure_running
+
+def first_ensure_running():
+    if forkserver._forkserver._forkserver_pid is None:
+        stamp("fork server started")
+    ensure_running()
+
+forkserver.ensure_running = first_ensure_running
 
 sys.meta_path.insert(0, Hook())
 submit = cfp.ProcessPoolExecutor.submit
@@ -112,9 +127,10 @@ def first_submit(self, fn, /, *args, **kwargs):
 first_chunk = []
 cfp.ProcessPoolExecutor.submit = first_submit
 stamp("python up")
-import harness.cli as cli
-stamp("harness.cli imported")
-code = cli.main(sys.argv[1:])
+try:
+    runpy.run_module("harness", run_name="__main__", alter_sys=True)
+except SystemExit:
+    pass
 stamp("exit")
 print(json.dumps(stamps), file=sys.stderr)
 """
@@ -181,6 +197,26 @@ def spread(values: list[float]) -> str:
             f"max {max(values):.3f})")
 
 
+def print_phases(trees: dict[str, Path], runs: int) -> None:
+    """--runs campaigns per checkout, alternating: each phase's median (min-max) and the
+    median of the CPU seconds by then."""
+    seen: dict[str, dict[str, list[tuple[float, float | None]]]] = {t: {} for t in trees}
+    for _ in range(runs):
+        for name, tree in trees.items():
+            for what, at, cpu in phases(tree):
+                seen[name].setdefault(what, []).append((at, cpu))
+    for name, stamps in seen.items():
+        print(f"phases of {runs} campaigns ({name}): seconds since the process started, median "
+              f"(min-max), and the median of the campaign process's CPU seconds by then")
+        for what, values in sorted(stamps.items(),
+                                   key=lambda kv: statistics.median(v[0] for v in kv[1])):
+            at = [v[0] for v in values]
+            cpus = [v[1] for v in values if v[1] is not None]
+            cpu = statistics.median(cpus) if cpus else None
+            print(f"  {statistics.median(at):7.3f} ({min(at):.3f}-{max(at):.3f})  "
+                  f"{cpu_text(cpu):<14} {what}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=7)
@@ -190,7 +226,7 @@ def main() -> None:
     parser.add_argument("--large", type=int, metavar="N",
                         help="also an N-episode campaign from the CLI against the floor")
     parser.add_argument("--phases", action="store_true",
-                        help="also one campaign per checkout timed from inside")
+                        help="also --runs campaigns per checkout timed from inside")
     args = parser.parse_args()
     trees = {"this": ROOT} | ({"against": args.against.resolve()} if args.against else {})
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
@@ -219,11 +255,7 @@ def main() -> None:
         print(f"{' '.join(CAMPAIGN):<31} {name:<8} {spread(walls[name])}")
         print(f"  minus its episodes: fixed cost {name:<8} {spread(fixed[name])}")
     if args.phases:
-        for name, tree in trees.items():
-            print(f"phases of one campaign ({name}): seconds since the process started, and "
-                  f"the campaign process's CPU seconds by then")
-            for what, at, cpu in phases(tree):
-                print(f"  {at:7.3f}  {cpu_text(cpu):<14} {what}")
+        print_phases(trees, args.runs)
     if args.large:
         for tree in trees.values():
             large(tree, args.large)

@@ -55,7 +55,7 @@ def watch(pid: int) -> threading.Thread:
         if handle is not None:
             select.select([handle], [], [])
         else:
-            while _alive(pid):
+            while alive(pid):
                 time.sleep(WATCH_SECONDS)
         os.kill(os.getpid(), signal.SIGKILL)
 
@@ -64,7 +64,8 @@ def watch(pid: int) -> threading.Thread:
     return thread
 
 
-def _alive(pid: int) -> bool:
+def alive(pid: int) -> bool:
+    """Whether process `pid` exists (one we may not signal counts)."""
     try:
         os.kill(pid, 0)
     except ProcessLookupError:

@@ -174,3 +174,57 @@ def test_workers_die_with_a_killed_campaign(tmp_path):
     process.wait(timeout=HANG)
     survivors = none_survive(family, limit(startup))
     assert not survivors, [cmdline(p) for p in survivors]
+
+
+# Holds the fork server (only it: its command line names multiprocessing.forkserver) before its
+# preload until the test creates RELEASE, having said so in HELD; deaf to the Ctrl-C meanwhile,
+# as the preload that follows is (harness.parallel.preload).
+HOLD_SERVER = """
+import os, pathlib, signal, time
+if b"multiprocessing.forkserver" in pathlib.Path("/proc/self/cmdline").read_bytes():
+    handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    pathlib.Path({held!r}).touch()
+    deadline = time.monotonic() + 600
+    while not os.path.exists({release!r}) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    signal.signal(signal.SIGINT, handler)
+"""
+
+
+def test_ctrl_c_while_the_campaign_waits_for_the_fork_server_is_one_line(tmp_path):
+    """The pool's first task waits for the fork server's preload; a Ctrl-C then leaves a fork
+    request queued, which the server serves once it is ready, after the campaign has gone and
+    released its semaphores: that worker exits silently, after the campaign's one line."""
+    site, directory = tmp_path / "site", tmp_path / "waiting"
+    held, release = tmp_path / "held", tmp_path / "release"
+    site.mkdir()
+    (site / "sitecustomize.py").write_text(HOLD_SERVER.format(held=str(held),
+                                                              release=str(release)))
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(site), str(ROOT)])}
+    process = subprocess.Popen(
+        [sys.executable, "-m", "harness", "campaign", "lqr-wind", "--sim", "analytic",
+         "--seeds", "4", "--set", "steps=20", "--workers", "2", "--out", str(directory),
+         "--no-record"],
+        cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        start_new_session=True, preexec_fn=sigint_default)
+    lines: list[str] = []
+    process.reader = threading.Thread(target=lambda: lines.extend(process.stderr), daemon=True)
+    process.reader.start()
+    try:
+        # The manifest is written just before the pool's first task is handed out.
+        wait_for(lambda: held.exists() and (directory / "campaign.json").exists(),
+                 "the campaign at its first task", process, lines)
+        time.sleep(0.5)  # into the submit, which waits for the held server
+        family = descendants(process.pid)
+        os.killpg(process.pid, signal.SIGINT)
+        code = process.wait(timeout=HANG)
+    finally:
+        release.touch()
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    assert code == 130, (code, "".join(lines))
+    assert not none_survive(family, 60.0)
+    process.reader.join(timeout=60.0)
+    text = "".join(lines)
+    assert "Traceback" not in text and text.rstrip().endswith("runs the rest"), text
+    assert len(text.strip().splitlines()) == 1, text

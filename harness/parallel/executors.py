@@ -35,11 +35,17 @@ def start_method() -> str:
     return "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
 
 
+# The process that starts the fork server, as the server's environment tells it: the server's
+# parent may have exited by the time its preload runs (harness.parallel.preload).
+STARTED_BY = "HARNESS_FORK_SERVER_OF"
+
+
 def preloaded_context() -> multiprocessing.context.BaseContext:
     context = multiprocessing.get_context(start_method())
     if context.get_start_method() == "forkserver":
         # Takes effect when the fork server starts (once per process).
         context.set_forkserver_preload(["harness.parallel.preload"])
+        os.environ[STARTED_BY] = str(os.getpid())
     return context
 
 

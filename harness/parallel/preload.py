@@ -12,6 +12,8 @@ import os
 import signal
 import sys
 
+from harness.parallel.executors import STARTED_BY
+
 # The server starts while the campaign still imports (harness.cli), so a Ctrl-C may come
 # during this preload: the campaign says it was interrupted; the server ignores SIGINT, as it
 # does once it serves, instead of printing a traceback, and exits with the campaign.
@@ -20,8 +22,9 @@ _interrupt = signal.signal(signal.SIGINT, signal.SIG_IGN)
 # campaign ended (a Ctrl-C while the first submit waited for this preload: the request holds the
 # campaign's end of the server's "alive" pipe, so the server forks it once it serves) finds the
 # campaign's semaphores unlinked and fails as it unpickles them; the campaign has said its one
-# line already, and the worker's traceback would follow it. Such a worker exits silently.
-_CAMPAIGN = os.getppid()
+# line already, and the worker's traceback would follow it. Such a worker exits silently. From
+# the environment: by now the server may have been handed to another parent.
+_CAMPAIGN = int(os.environ.get(STARTED_BY, os.getppid()))
 
 
 def _quiet_once_the_campaign_is_gone(kind, value, traceback) -> None:

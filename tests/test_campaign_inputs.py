@@ -119,7 +119,7 @@ def test_a_diverged_episode_is_listed_as_diverged_not_as_a_bound_violation():
 
 
 def test_more_workers_than_cores_is_said(no_episode, capsys, monkeypatch):
-    def stop(configs, executor):
+    def stop(configs, executor, **_):
         raise ValueError("stopped here")
 
     monkeypatch.setattr("os.cpu_count", lambda: 2)

@@ -9,7 +9,7 @@ import math
 import os
 import sys
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from harness import robots
@@ -88,11 +88,11 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
             from harness.plot import require_matplotlib
 
             require_matplotlib()
-        _import_outputs_early(record=record)
         # DIR is held before anything in it is read, made or removed: a second campaign there
         # is refused as "in use" and touches nothing of the first's.
         with exclusive(directory):
-            result = _run_held(configs, seed_span, directory, resume=resume, workers=workers,
+            result = _run_held(configs, seed_span, directory, record=record, resume=resume,
+                               workers=workers,
                                dask=dask, radius=radius, quiet=quiet,
                                allow_version_mix=allow_version_mix,
                                worker_timeout=worker_timeout)
@@ -120,7 +120,7 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
 
 
 def _run_held(configs: Sequence[Configuration], seed_span: range, directory: Path, *,
-              resume: bool, workers: int | None, dask: str | None, radius: float,
+              record: bool, resume: bool, workers: int | None, dask: str | None, radius: float,
               quiet: bool, allow_version_mix: bool,
               worker_timeout: float) -> CampaignResult | None:
     """The campaign, DIR held; None when interrupted (what finished is on disk, said)."""
@@ -133,7 +133,8 @@ def _run_held(configs: Sequence[Configuration], seed_span: range, directory: Pat
         progress = None if quiet else Progress()
         with open_executor(workers=workers, dask=dask,
                            worker_timeout=worker_timeout) as executor:
-            _check_setups(configs, executor)
+            _check_setups(configs, executor, meanwhile=lambda: _import_outputs_early(
+                record=record))
             return run_campaign(configs, seed_span, directory=directory, executor=executor,
                                 resume=True, radius=radius, progress=progress,
                                 allow_version_mix=allow_version_mix, held=True)
@@ -187,7 +188,8 @@ def _workers_note(workers: int | None, dask: str | None) -> None:
               file=sys.stderr)
 
 
-def _check_setups(configs: Sequence[Configuration], executor) -> None:
+def _check_setups(configs: Sequence[Configuration], executor,
+                  meanwhile: Callable[[], None] = lambda: None) -> None:
     """Plans, plants and controller factories fail here (an infeasible a_max, a missing MJCF,
     a user's factory that cannot be imported) rather than as a column of errors: the pool's
     first tasks (rows.check_setups), before any episode, so that this process never imports the
@@ -195,7 +197,9 @@ def _check_setups(configs: Sequence[Configuration], executor) -> None:
 
     One task a worker, each building every n-th configuration (all of them, each, when there
     are fewer configurations than workers): the workers build their Setups side by side, and
-    keep them for their first chunks.
+    keep them for their first chunks. `meanwhile` is called once the tasks are handed out:
+    the workers are forked then, so the fork server's preload, which everything waits for, no
+    longer shares the cores with it.
 
     Raises:
       ValueError: "label: why" of the first configuration, in campaign order, that cannot be
@@ -203,8 +207,9 @@ def _check_setups(configs: Sequence[Configuration], executor) -> None:
     """
     n, m = executor.workers, len(configs)
     try:
-        found = executor.results([executor.submit(check_setups, configs[i % m::n])
-                                  for i in range(n)])
+        futures = [executor.submit(check_setups, configs[i % m::n]) for i in range(n)]
+        meanwhile()
+        found = executor.results(futures)
     except KeyboardInterrupt:
         executor.abandon()  # kill the workers mid-plan rather than wait for them
         raise
@@ -216,12 +221,14 @@ def _check_setups(configs: Sequence[Configuration], executor) -> None:
 
 
 def _import_outputs_early(*, record: bool) -> None:
-    """Start importing what the outputs need (harness.stats: SciPy's stats, ~1 s; the
-    recording: Rerun, ~0.7 s) in a thread, once the input is checked: this process then mostly
-    waits, for the fork server's preload and then the episodes, and the imports take that time
-    instead of following the last episode. Only a head start: _write_outputs and run_campaign
-    import the same modules (waiting for this thread's import if it is still under way), and an
-    import that fails here fails there again, with its own message.
+    """Start importing what the outputs need (harness.stats: SciPy's stats, ~1.6 s of CPU with
+    SciPy; the recording: Rerun, ~0.7 s) in a thread, once the workers are forked: this process
+    then mostly waits, for their set-up and episodes, and the imports take that time instead of
+    following the last episode. Not before: beside the fork server's preload they doubled its
+    wall time on a busy 2-core machine (3.6 s against 2.6 s to the server's first fork,
+    benchmarks/startup.py --phases), and everything waits for the preload. Only a head start:
+    _write_outputs and run_campaign import the same modules (waiting for this thread's import if
+    it is still under way), and an import that fails here fails there again, with its message.
     """
     names = ["harness.stats", "harness.summary_text",
              *(["harness.campaign.recording"] if record else [])]
@@ -231,7 +238,7 @@ def _import_outputs_early(*, record: bool) -> None:
             with contextlib.suppress(Exception):
                 importlib.import_module(name)
 
-    # A daemon: a campaign refused after this (its setups, say) exits without waiting for it.
+    # A daemon: a campaign refused after this (a setup that fails) exits without waiting for it.
     threading.Thread(target=load, name="import-outputs", daemon=True).start()
 
 

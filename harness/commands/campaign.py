@@ -27,7 +27,7 @@ from harness.campaign.directory import default_directory
 from harness.campaign.progress import Progress
 from harness.campaign.rows import check_setups
 from harness.campaign.schedule import CampaignResult, check_budgets, check_size, run_campaign
-from harness.commands.preamble import check_executor_options, refuse_inside
+from harness.commands.preamble import IMPORTS_THREAD, check_executor_options, refuse_inside
 from harness.errors import PROG, ParameterError, flags_named
 from harness.files import check_writable, json_text, write_text
 from harness.parallel import WORKER_TIMEOUT, open_executor
@@ -239,7 +239,7 @@ def _import_outputs_early(*, record: bool) -> None:
                 importlib.import_module(name)
 
     # A daemon: a campaign refused after this (a setup that fails) exits without waiting for it.
-    threading.Thread(target=load, name="import-outputs", daemon=True).start()
+    threading.Thread(target=load, name=IMPORTS_THREAD, daemon=True).start()
 
 
 def _write_outputs(result: CampaignResult, directory: Path, *, record: bool, png: bool,

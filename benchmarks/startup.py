@@ -14,9 +14,8 @@
    against the bare physics floor of benchmarks/campaign.py (measured before and after it),
    whose target is <= 1.3 x that floor with everything the command does included.
 4. --phases: --runs campaigns timed from inside, seconds since the process started: the fork
-   server started, the CLI imported, the campaign's code imported, the set-up checked
-   (_prepare_all in the campaign's process, or _check_setups: the pool's first tasks), the
-   fork server ready (its first task handed to a worker), the first episode started and done,
+   server started, the CLI imported, the campaign's code imported, the set-up checked, the
+   fork server ready (the first chunk handed to a worker), the first episode started and done,
    the outputs written.
 
 Median and spread (min-max) over --runs runs of each. --against DIR runs the same on another
@@ -75,11 +74,8 @@ def wrapped(fn, what):
 
 def patch(command):
     stamp("campaign code imported")
-    # _prepare_all: the set-up checked in the campaign's process (before a308df0's successor);
-    # _check_setups: in the pool's first task. Each checkout has one of the two.
-    for name in ("_prepare_all", "_check_setups", "run_campaign", "_write_outputs"):
-        if hasattr(command, name):
-            setattr(command, name, wrapped(getattr(command, name), name))
+    for name in ("_prepare_all", "run_campaign", "_write_outputs"):
+        setattr(command, name, wrapped(getattr(command, name), name))
 
 class Hook:
     def find_spec(self, name, path, target=None):
@@ -114,7 +110,7 @@ def first_submit(self, fn, /, *args, **kwargs):
     if not any(s[0] == "fork server ready" for s in stamps):
         stamp("fork server ready")
         stamp("  the fork server's own CPU by then", server_cpu())
-    if fn.__name__ == "run_chunk" and not first_chunk:  # not the pool's set-up check
+    if not first_chunk:
         first_chunk.append(future)
         def done(f):
             now = time.time() - T0

@@ -6,7 +6,6 @@ the user typed are one line on stderr and exit code 2, never a traceback.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import sys
 
@@ -170,7 +169,6 @@ def entry() -> None:
     if code == INTERRUPTED:
         sys.stdout.flush()
         sys.stderr.flush()
-        _imports_finished()
         # os._exit skips the atexit hook that unlinks the pool's semaphores and tells the
         # resource tracker so; the tracker would then print "leaked semaphore objects" after
         # our one line. Run just those finalizers (exit priority >= 0: the semaphores' and
@@ -180,19 +178,3 @@ def entry() -> None:
         util._run_finalizers(0)
         os._exit(code)
     sys.exit(code)
-
-
-def _imports_finished(seconds: float = 30.0) -> None:
-    """Wait (at most `seconds`) for a campaign's outputs' imports (preamble.IMPORTS_THREAD):
-    a garbage collection in that thread may be running the finalizer of the abandoned pool's
-    semaphore, which unlinks it and then tells the resource tracker; exiting between the two
-    leaves the tracker warning of a "leaked semaphore" after our one line. A second Ctrl-C
-    stops the wait."""
-    import threading
-
-    from harness.commands.preamble import IMPORTS_THREAD
-
-    for thread in threading.enumerate():
-        if thread.name == IMPORTS_THREAD:
-            with contextlib.suppress(KeyboardInterrupt):
-                thread.join(timeout=seconds)

@@ -122,12 +122,9 @@ def test_the_code_version_is_recorded_compared_and_a_mix_is_marked(tmp_path, mon
     monkeypatch.undo()
     monkeypatch.setattr(version, "current_with_git", lambda: edited)
     monkeypatch.setattr(campaign_rows, "current", lambda: edited)
-    # A key the new code adds to the run JSON becomes a column (null on the old rows). The
-    # rows take harness.metrics.report when an episode runs (inside the worker's function).
-    from harness import metrics
-
-    report = metrics.report
-    monkeypatch.setattr(metrics, "report",
+    # A key the new code adds to the run JSON becomes a column (null on the old rows).
+    report = campaign_rows.report
+    monkeypatch.setattr(campaign_rows, "report",
                         lambda r, **k: {**report(r, **k), "added_metric": 7.0})
     mixed = run(directory, range(8), resume=True, allow_version_mix=True)
     codes = mixed.rows.column(CODE_COLUMN).to_pylist()

@@ -19,10 +19,8 @@ from harness.scenarios import configurations
 def no_episode(monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(schedule, "run_chunk", lambda *a: pytest.fail("an episode ran"))
-    # The set-ups are checked in the pool's first tasks (rows.check_setups): reaching that
-    # check is building a plan.
-    monkeypatch.setattr("harness.commands.campaign._check_setups",
-                        lambda *a: pytest.fail("a plan was built"))
+    monkeypatch.setattr("harness.commands.campaign.prepare",
+                        lambda s: pytest.fail("a plan was built"))
 
 
 @pytest.mark.parametrize("argv, named", [
@@ -119,11 +117,11 @@ def test_a_diverged_episode_is_listed_as_diverged_not_as_a_bound_violation():
 
 
 def test_more_workers_than_cores_is_said(no_episode, capsys, monkeypatch):
-    def stop(configs, executor, **_):
+    def stop(scenario):
         raise ValueError("stopped here")
 
     monkeypatch.setattr("os.cpu_count", lambda: 2)
-    monkeypatch.setattr("harness.commands.campaign._check_setups", stop)
+    monkeypatch.setattr("harness.commands.campaign.prepare", stop)
     assert main(["campaign", "lqr-wind", "--sim", "analytic", "--seeds", "2", "--workers",
                  "12", "--out", "x", "--no-record", "--quiet"]) == 2
     assert "--workers 12 on 2 cores" in capsys.readouterr().err

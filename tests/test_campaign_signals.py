@@ -192,8 +192,8 @@ if b"multiprocessing.forkserver" in pathlib.Path("/proc/self/cmdline").read_byte
 
 
 def test_ctrl_c_while_the_campaign_waits_for_the_fork_server_is_one_line(tmp_path):
-    """The pool's first task waits for the fork server's preload; a Ctrl-C then leaves a fork
-    request queued, which the server serves once it is ready, after the campaign has gone and
+    """The first chunk handed to the pool waits for the fork server's preload; a Ctrl-C then
+    leaves a fork request queued, which the server serves once it is ready, after the campaign has gone and
     released its semaphores: that worker exits silently, after the campaign's one line."""
     site, directory = tmp_path / "site", tmp_path / "waiting"
     held, release = tmp_path / "held", tmp_path / "release"
@@ -211,9 +211,9 @@ def test_ctrl_c_while_the_campaign_waits_for_the_fork_server_is_one_line(tmp_pat
     process.reader = threading.Thread(target=lambda: lines.extend(process.stderr), daemon=True)
     process.reader.start()
     try:
-        # The manifest is written just before the pool's first task is handed out.
+        # The manifest is written just before the first chunk is handed out.
         wait_for(lambda: held.exists() and (directory / "campaign.json").exists(),
-                 "the campaign at its first task", process, lines)
+                 "the campaign at its first chunk", process, lines)
         time.sleep(0.5)  # into the submit, which waits for the held server
         family = descendants(process.pid)
         os.killpg(process.pid, signal.SIGINT)
@@ -227,4 +227,5 @@ def test_ctrl_c_while_the_campaign_waits_for_the_fork_server_is_one_line(tmp_pat
     process.reader.join(timeout=60.0)
     text = "".join(lines)
     assert "Traceback" not in text and text.rstrip().endswith("runs the rest"), text
-    assert len(text.strip().splitlines()) == 1, text
+    # The start line ("campaign: 4 episodes on 2 worker processes"), then our one line.
+    assert all(line.startswith("campaign: ") for line in text.strip().splitlines()[:-1]), text

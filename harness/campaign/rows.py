@@ -2,11 +2,6 @@
 
 A row is a pure function of (configuration, seed): identity columns, sweep columns, `error`,
 `wall_s`, the flattened numeric metrics of the run JSON and the control-rate arrays.
-
-The campaign's process imports this module (the scheduler pickles run_chunk and check_setups
-by name, and reads the column names) but runs no episode: the episode code (harness.experiment,
-metrics and the worker's setups: CVXPY, numba, MuJoCo, SciPy, ~1.3 s) is imported inside the
-functions a worker runs, where the fork server has preloaded it already.
 """
 
 from __future__ import annotations
@@ -14,17 +9,16 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from harness import robots
 from harness.campaign.version import current, version_text
 from harness.errors import one_line
+from harness.experiment import Setup, run_seed
+from harness.metrics import flatten_metrics, report
+from harness.parallel.setups import count_episodes, episodes_on, limit_blas, setup_for
 from harness.scenarios import Configuration
-
-if TYPE_CHECKING:
-    from harness.experiment import Setup
 
 SUCCESS_RADIUS = robots.POINT_MASS.arrives_radius  # m (0.5): the report's "close to the goal"
 # Columns that name a row rather than measure it; metrics that share a name get a "run_" prefix.
@@ -58,8 +52,6 @@ def run_chunk(configuration: Configuration, seeds: Sequence[int],
       flattened numeric metrics of the run JSON, and the control-rate arrays `path_x`, `path_y`
       ((n + 1,) positions at each controller call and the end) and `step_solve_ms` ((m,)).
     """
-    from harness.parallel.setups import count_episodes, episodes_on, limit_blas, setup_for
-
     limit_blas()
     try:
         setup = setup_for(configuration)
@@ -75,28 +67,6 @@ def run_chunk(configuration: Configuration, seeds: Sequence[int],
     for row in rows:
         row["code_version"] = stamp
     return rows
-
-
-def check_setups(configurations: Sequence[Configuration]) -> tuple[int, str] | None:
-    """Build each configuration's Setup, as a worker does before its first chunk: the first
-    plan, plant or controller factory that fails (an infeasible a_max, a missing MJCF, a user's
-    factory that cannot be imported) as (its position, "label: why"), or None when all build.
-
-    The campaign runs it as its pool's first tasks, before any episode, and refuses the
-    campaign with the text: its own process then never loads the episode code. The Setups stay
-    in the worker's cache (setup_for), so its chunks do not build them again. A text, not the
-    exception: a TrajectoryError does not survive pickling back to the campaign.
-    """
-    from controllers.trajectory import TrajectoryError
-    from harness.parallel.setups import limit_blas, setup_for
-
-    limit_blas()
-    for position, configuration in enumerate(configurations):
-        try:
-            setup_for(configuration)
-        except (ValueError, TrajectoryError) as error:
-            return position, f"{configuration.label}: {error}"
-    return None
 
 
 def replay_check(configuration: Configuration, setup: Setup, row: dict) -> None:
@@ -123,9 +93,6 @@ def _same(a, b) -> bool:
 
 def episode_row(configuration: Configuration, setup: Setup, seed: int) -> dict:
     """One episode as a row (see run_chunk)."""
-    from harness.experiment import run_seed
-    from harness.metrics import flatten_metrics, report
-
     started = time.perf_counter()
     try:
         run = run_seed(setup, seed)

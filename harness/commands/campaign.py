@@ -3,15 +3,13 @@ code or names a command-line flag."""
 
 from __future__ import annotations
 
-import contextlib
-import importlib
 import math
 import os
 import sys
-import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
+from controllers.trajectory import TrajectoryError
 from harness import robots
 from harness.campaign.dataset import (
     LOCK,
@@ -25,10 +23,10 @@ from harness.campaign.dataset import (
 )
 from harness.campaign.directory import default_directory
 from harness.campaign.progress import Progress
-from harness.campaign.rows import check_setups
 from harness.campaign.schedule import CampaignResult, check_budgets, check_size, run_campaign
-from harness.commands.preamble import IMPORTS_THREAD, check_executor_options, refuse_inside
+from harness.commands.preamble import check_executor_options, refuse_inside
 from harness.errors import PROG, ParameterError, flags_named
+from harness.experiment import prepare
 from harness.files import check_writable, json_text, write_text
 from harness.parallel import WORKER_TIMEOUT, open_executor
 from harness.requirements import warnings as warnings_of
@@ -68,6 +66,7 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
         check_executor_options(workers, dask, worker_timeout)
         _workers_note(workers, dask)
         check_budgets(configs)  # before a plan is built: task.K=2000000 would not fit
+        _prepare_all(configs)
         # Each requirement's warning once, however many configurations share it.
         for text in dict.fromkeys(w for c in configs for w in warnings_of(c.scenario)):
             print(f"{PROG}: warning: {text}", file=sys.stderr)
@@ -91,8 +90,7 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
         # DIR is held before anything in it is read, made or removed: a second campaign there
         # is refused as "in use" and touches nothing of the first's.
         with exclusive(directory):
-            result = _run_held(configs, seed_span, directory, record=record, resume=resume,
-                               workers=workers,
+            result = _run_held(configs, seed_span, directory, resume=resume, workers=workers,
                                dask=dask, radius=radius, quiet=quiet,
                                allow_version_mix=allow_version_mix,
                                worker_timeout=worker_timeout)
@@ -120,7 +118,7 @@ def command(*, names: Sequence[str], seeds: int, first_seed: int = 0,
 
 
 def _run_held(configs: Sequence[Configuration], seed_span: range, directory: Path, *,
-              record: bool, resume: bool, workers: int | None, dask: str | None, radius: float,
+              resume: bool, workers: int | None, dask: str | None, radius: float,
               quiet: bool, allow_version_mix: bool,
               worker_timeout: float) -> CampaignResult | None:
     """The campaign, DIR held; None when interrupted (what finished is on disk, said)."""
@@ -133,8 +131,6 @@ def _run_held(configs: Sequence[Configuration], seed_span: range, directory: Pat
         progress = None if quiet else Progress()
         with open_executor(workers=workers, dask=dask,
                            worker_timeout=worker_timeout) as executor:
-            _check_setups(configs, executor, meanwhile=lambda: _import_outputs_early(
-                record=record))
             return run_campaign(configs, seed_span, directory=directory, executor=executor,
                                 resume=True, radius=radius, progress=progress,
                                 allow_version_mix=allow_version_mix, held=True)
@@ -188,58 +184,14 @@ def _workers_note(workers: int | None, dask: str | None) -> None:
               file=sys.stderr)
 
 
-def _check_setups(configs: Sequence[Configuration], executor,
-                  meanwhile: Callable[[], None] = lambda: None) -> None:
+def _prepare_all(configs: Sequence[Configuration]) -> None:
     """Plans, plants and controller factories fail here (an infeasible a_max, a missing MJCF,
-    a user's factory that cannot be imported) rather than as a column of errors: the pool's
-    first tasks (rows.check_setups), before any episode, so that this process never imports the
-    episode code (CVXPY, numba, MuJoCo: ~1.3 s) that the fork server has loaded already.
-
-    One task a worker, each building every n-th configuration (all of them, each, when there
-    are fewer configurations than workers): the workers build their Setups side by side, and
-    keep them for their first chunks. `meanwhile` is called once the tasks are handed out:
-    the workers are forked then, so the fork server's preload, which everything waits for, no
-    longer shares the cores with it.
-
-    Raises:
-      ValueError: "label: why" of the first configuration, in campaign order, that cannot be
-        set up.
-    """
-    n, m = executor.workers, len(configs)
-    try:
-        futures = [executor.submit(check_setups, configs[i % m::n]) for i in range(n)]
-        meanwhile()
-        found = executor.results(futures)
-    except KeyboardInterrupt:
-        executor.abandon()  # kill the workers mid-plan rather than wait for them
-        raise
-    # Task i checked configurations i % m, i % m + n, ...: its j-th is number i % m + j * n.
-    failed = sorted((i % m + j * n, why) for i, problem in enumerate(found)
-                    if problem is not None for j, why in [problem])
-    if failed:
-        raise ValueError(failed[0][1])
-
-
-def _import_outputs_early(*, record: bool) -> None:
-    """Start importing what the outputs need (harness.stats: SciPy's stats, ~1.6 s of CPU with
-    SciPy; the recording: Rerun, ~0.7 s) in a thread, once the workers are forked: this process
-    then mostly waits, for their set-up and episodes, and the imports take that time instead of
-    following the last episode. Not before: beside the fork server's preload they doubled its
-    wall time on a busy 2-core machine (3.6 s against 2.6 s to the server's first fork,
-    benchmarks/startup.py --phases), and everything waits for the preload. Only a head start:
-    _write_outputs and run_campaign import the same modules (waiting for this thread's import if
-    it is still under way), and an import that fails here fails there again, with its message.
-    """
-    names = ["harness.stats", "harness.summary_text",
-             *(["harness.campaign.recording"] if record else [])]
-
-    def load() -> None:
-        for name in names:
-            with contextlib.suppress(Exception):
-                importlib.import_module(name)
-
-    # A daemon: a campaign refused after this (a setup that fails) exits without waiting for it.
-    threading.Thread(target=load, name=IMPORTS_THREAD, daemon=True).start()
+    a user's factory that cannot be imported) rather than as a column of errors."""
+    for config in configs:
+        try:
+            prepare(config.scenario)
+        except (ValueError, TrajectoryError) as error:
+            raise ValueError(f"{config.label}: {error}") from None
 
 
 def _write_outputs(result: CampaignResult, directory: Path, *, record: bool, png: bool,

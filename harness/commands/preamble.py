@@ -11,10 +11,6 @@ from harness.errors import UsageError, flags_named
 
 # The executors' parameters as every command's flags (harness.errors.ParameterError).
 EXECUTOR_FLAGS = {"workers": "--workers", "dask": "--dask", "worker_timeout": "--worker-timeout"}
-# The thread in which a campaign imports what its outputs need while its episodes run
-# (harness.commands.campaign); an interrupted command lets it finish before it exits
-# (harness.cli.entry).
-IMPORTS_THREAD = "import-outputs"
 # The commands that run episodes on an executor (each takes --workers and --dask).
 POOL_COMMANDS = ("campaign", "validate", "falsify", "estimate", "tune")
 

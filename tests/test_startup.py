@@ -77,35 +77,3 @@ def test_help_loads_no_heavy_library(argv):
             f"print(__import__('json').dumps({{'help': sorted(n for n in {HEAVY!r} "
             "if n in sys.modules)}))")
     assert probe(code) == {"help": []}
-
-
-@pytest.mark.parametrize("argv, starts", [
-    (["campaign", "mpc-wind", "--seeds", "2"], True),
-    (["validate"], True),
-    (["tune", "mpc-wind", "--dask", "local"], True),
-    (["falsify", "mpc-wind", "--dask=local"], True),
-    (["campaign", "mpc-wind", "--dask", "tcp://host:8786"], False),
-    (["estimate", "mpc-wind", "--dask=tcp://host:8786"], False),
-    (["campaign", "mpc-wind", "--das", "tcp://host:8786"], False),  # argparse's abbreviation
-    (["campaign", "mpc-wind", "--dask"], False),  # the parser refuses it: no server for that
-    (["campaign", "--help"], False), (["validate", "-h"], False),
-    (["run", "mpc-wind"], False), (["list"], False), ([], False)],
-    ids=lambda value: (" ".join(value) or "nothing") if isinstance(value, list) else "")
-def test_python_m_harness_starts_the_fork_server_early_only_for_a_local_pool(argv, starts):
-    from harness.commands.preamble import runs_on_a_local_pool
-
-    assert runs_on_a_local_pool(argv) is starts
-
-
-def test_the_early_guess_knows_every_command_that_takes_dask():
-    """POOL_COMMANDS is the commands whose grammar has --dask (harness.cli starts a pool's
-    fork server for each of them after parsing; harness.__main__ guesses them before)."""
-    import argparse
-
-    from harness.commands.arguments import parser
-    from harness.commands.preamble import POOL_COMMANDS
-
-    commands = next(a for a in parser()._actions if isinstance(a, argparse._SubParsersAction))
-    taking = {name for name, sub in commands.choices.items()
-              if any("--dask" in a.option_strings for a in sub._actions)}
-    assert taking == set(POOL_COMMANDS)

@@ -11,28 +11,6 @@ from harness.errors import UsageError, flags_named
 
 # The executors' parameters as every command's flags (harness.errors.ParameterError).
 EXECUTOR_FLAGS = {"workers": "--workers", "dask": "--dask", "worker_timeout": "--worker-timeout"}
-# The commands that run episodes on an executor (each takes --workers and --dask).
-POOL_COMMANDS = ("campaign", "validate", "falsify", "estimate", "tune")
-
-
-def runs_on_a_local_pool(argv: list[str]) -> bool:
-    """Whether an unparsed command line will start the pool's fork server: a command of
-    POOL_COMMANDS, not asking for help, not on a Dask scheduler's address (whose workers are
-    elsewhere; --dask local starts its workers from the fork server too). Any word argparse
-    would take for --dask (an abbreviation, or --dask=ADDRESS) counts.
-
-    A guess before parsing (harness.__main__ starts the server with it), so only ever a head
-    start: a wrong guess costs a fork server that exits with the command, or nothing.
-    """
-    if not argv or argv[0] not in POOL_COMMANDS or {"-h", "--help"} & set(argv):
-        return False
-    for i, word in enumerate(argv):
-        flag, equals, value = word.partition("=")
-        if len(flag) >= 3 and "--dask".startswith(flag):
-            address = value if equals else (argv[i + 1] if i + 1 < len(argv) else None)
-            if address != "local":
-                return False
-    return True
 
 
 def check_executor_options(workers: int | None, dask: str | None,

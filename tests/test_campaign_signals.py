@@ -193,8 +193,9 @@ if b"multiprocessing.forkserver" in pathlib.Path("/proc/self/cmdline").read_byte
 
 def test_ctrl_c_while_the_campaign_waits_for_the_fork_server_is_one_line(tmp_path):
     """The first chunk handed to the pool waits for the fork server's preload; a Ctrl-C then
-    leaves a fork request queued, which the server serves once it is ready, after the campaign has gone and
-    released its semaphores: that worker exits silently, after the campaign's one line."""
+    leaves a fork request queued, which the server serves once it is ready, after the campaign
+    has gone and released its semaphores: that worker exits silently, after the campaign's one
+    line."""
     site, directory = tmp_path / "site", tmp_path / "waiting"
     held, release = tmp_path / "held", tmp_path / "release"
     site.mkdir()

@@ -67,6 +67,29 @@ def test_tune_validate_runs_the_suite_on_the_tuned_values(suite_path, tmp_path, 
     (check,) = data["validated"]["checks"]
     tuned = episode_values(data["best"][0]["assignments"], range(check["n"]))
     assert check["value"] == pytest.approx(np.median(tuned), rel=1e-12)
+    # The line it prints is the validate command that gives the same verdict.
+    (line,) = [x for x in printed.splitlines() if x.startswith("validate it: ")]
+    words = shlex.split(line.removeprefix("validate it: "))
+    assert words[:5] == ["python", "-m", "harness", "validate", str(suite_path)]
+    assert words[5::2] == ["--set"] * len(data["best"][0]["assignments"])
+    assert words[6::2] == data["best"][0]["assignments"]
+    assert cli.main([*words[3:], "--quiet", "--json", str(tmp_path / "again.json")]) == 0
+    (again,) = json.loads((tmp_path / "again.json").read_text())["checks"]
+    assert (again["verdict"], again["value"]) == (check["verdict"], check["value"])
+
+
+def test_tuned_values_that_fail_the_suite_exit_1(suite_path, tmp_path, capsys):
+    """R of 500-2000 I barely pushes (see above): the best of such candidates FAILs the check,
+    and tune says so as validate does, with exit 1 (its study and tune.json still written)."""
+    out = tmp_path / "out"
+    argv = ["tune", "mpc-wind", "--sim", "analytic", "--param", "task.R=log[500,2000]",
+            "--trials", "2", "--seeds", "2", "--verify-seeds", "0", "--workers", "1",
+            "--out", str(out), "--seed", "0", "--quiet", "--pruner", "none", "--validate",
+            str(suite_path)]
+    assert cli.main(argv) == 1
+    data = json.loads((out / "tune.json").read_text())
+    assert data["validated"]["counts"]["FAIL"] == 1 and data["best"]
+    assert "FAIL" in capsys.readouterr().out
 
 
 def test_tune_validate_is_refused_with_a_suite_and_a_bad_path(suite_path, tmp_path, capsys):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -198,6 +199,11 @@ def command(args) -> int:
 
         print(f"\nvalidate {suite.path} with the tuned values (the controller under test):")
         print(table_text(validated))
+        print("validate it: " + shlex.join(
+            ["python", "-m", "harness", "validate", str(suite.path),
+             *(["--controller", study.problem.controller] if study.problem.controller else []),
+             *[w for a in (*study.problem.overrides, *best[0].user_attrs["assignments"])
+               for w in ("--set", a)]]))
     figures = write_figures(optuna_study, out, labels=labels)
     data = {"spec": study.spec(), "storage": study.storage, "study": study.name,
             "trials": [trial_record(t) for t in trials], "best": summary["best"],
@@ -220,7 +226,8 @@ def command(args) -> int:
     print(f"wrote {', '.join(map(str, written))}")
     if args.html is not None:
         print(f"open {written[-1]} from disk, or: python -m harness view {args.html}")
-    return 0 if best else 1
+    # Exit 1 as validate's own: nothing feasible found, or the tuned values FAIL the suite.
+    return 0 if best and not (validated is not None and validated.failed) else 1
 
 
 def _validation_suite(args, study: Study):

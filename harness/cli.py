@@ -38,12 +38,22 @@ BROKEN_PIPE = 128 + 13  # SIGPIPE's status, as a shell reports a filter cut shor
 
 
 def _cmd_run(args) -> int:  # run and compare
+    from harness.scenarios import resolve
+
+    # Resolved before the episode's code is imported (~2 s of CVXPY, MuJoCo and numba), so a
+    # misspelt scenario or key is answered at once; the command resolves them again (ms).
+    for name in [args.scenario] if args.command == "run" else args.scenarios:
+        resolve(name, args.overrides, sim=args.sim, controller=args.controller,
+                requires=args.requires)
     from harness.commands.run import command_compare, command_run  # local: see the imports
 
     return (command_run if args.command == "run" else command_compare)(args)
 
 
 def _cmd_check_model(args) -> int:
+    from harness import scenarios
+
+    scenarios.with_overrides(scenarios.get(args.scenario), args.overrides)  # as _cmd_run
     from harness.commands.check_model import command_check_model
 
     return command_check_model(args)

@@ -1,5 +1,6 @@
-"""The CLI answers at once: importing harness.cli, parsing any command line and running `list`
-or `show` load none of the heavy libraries; each command imports its own when it runs.
+"""The CLI answers at once: importing harness.cli, parsing any command line, running `list`
+or `show` and refusing a misspelt scenario or key load none of the heavy libraries; each
+command imports its own when it runs.
 
 Checked on sys.modules in a fresh interpreter (this one has imported everything already), never
 on a clock: the machine is shared and timings are benchmarks/startup.py's.
@@ -35,8 +36,15 @@ for argv in (["list"], ["show", "mpc-wind"]):
     with contextlib.redirect_stdout(io.StringIO()):
         assert cli.main(argv) == 0, argv
     steps["run " + " ".join(argv)] = loaded()
+for argv in {refused!r}:
+    with contextlib.redirect_stderr(io.StringIO()):
+        assert cli.main(argv) == 2, argv
+    steps["refuse " + " ".join(argv)] = loaded()
 print(json.dumps(steps))
 """
+# A misspelt scenario or key is refused before the command imports the episode's code.
+REFUSED = (["run", "nope"], ["run", "mpc-wind", "--set", "nope=1"], ["compare", "mpc-wind", "nope"],
+           ["check-model", "--scenario", "nope"], ["check-model", "--set", "task.nope=1"])
 
 # One command line per subcommand, as parsing it reaches every option's type and default.
 ARGVS = (["list"], ["show", "mpc-wind"], ["run", "mpc-wind", "--seed", "3"],
@@ -55,15 +63,15 @@ def probe(code: str) -> dict[str, list[str]]:
 
 
 def test_import_parse_list_and_show_load_no_heavy_library():
-    steps = probe(PROBE.format(heavy=HEAVY, argvs=ARGVS))
-    assert len(steps) == 1 + len(ARGVS) + 2
+    steps = probe(PROBE.format(heavy=HEAVY, argvs=ARGVS, refused=REFUSED))
+    assert len(steps) == 1 + len(ARGVS) + 2 + len(REFUSED)
     heavy = {step: names for step, names in steps.items() if names}
     assert not heavy, f"heavy libraries loaded: {heavy}"
 
 
 def test_the_probe_sees_a_heavy_import():
     """The check is not blind: what a command's module loads shows in the same probe."""
-    steps = probe(PROBE.format(heavy=HEAVY, argvs=[["list"]]).replace(
+    steps = probe(PROBE.format(heavy=HEAVY, argvs=[["list"]], refused=[]).replace(
         "import harness.cli as cli", "import harness.cli as cli, harness.commands.run"))
     assert {"cvxpy", "numba", "rerun"} <= set(steps["import harness.cli"])
 

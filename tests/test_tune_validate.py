@@ -110,3 +110,56 @@ def test_a_suite_tunes_use_it_line_is_a_validate_command(suite_path):
     assert words[:5] == ["python", "-m", "harness", "validate", str(suite_path)]
     assert words[5:] == ["--set", "mpc.horizon=12", "--set",
                          "task.Q=[[1.5,0,0,0],[0,1.5,0,0],[0,0,1,0],[0,0,0,1]]"]
+
+
+def test_what_validate_set_applied_is_in_every_report(suite_path, tmp_path, capsys):
+    """A PASS with --set is not the default controller's PASS: the totals line, the JSON and
+    the JUnit properties say what was set."""
+    argv = ["validate", str(suite_path), "--fixed", "--workers", "1", "--quiet", "--json",
+            str(tmp_path / "v.json"), "--junit", str(tmp_path / "v.xml"),
+            "--set", "task.R=2", "--set", "mpc.horizon=12"]
+    cli.main(argv)
+    printed = capsys.readouterr().out
+    assert "\nmpc --set task.R=2 --set mpc.horizon=12: " in printed
+    data = json.loads((tmp_path / "v.json").read_text())
+    assert (data["controller"], data["overrides"]) == ("mpc", ["task.R=2", "mpc.horizon=12"])
+    import xml.etree.ElementTree as ElementTree
+
+    suite = ElementTree.parse(tmp_path / "v.xml").getroot()
+    assert [p.get("value") for p in suite.find("properties") if p.get("name") == "set"] == \
+        ["task.R=2", "mpc.horizon=12"]
+
+
+@pytest.mark.parametrize("assignment, said", [
+    ("controller=open-loop", "is validate's --controller"),
+    ("sim.plant=mujoco", "is its suite's `sim` field"),
+])
+def test_validate_set_refuses_what_each_check_decides(suite_path, capsys, assignment, said):
+    """Each check sets its plant and the controller: an override of either would be ignored
+    while the replay lines carry it, so it is refused, in one line, before any episode."""
+    assert cli.main(["validate", str(suite_path), "--set", assignment]) == 2
+    err = capsys.readouterr().err
+    assert said in err and assignment in err and err.count("\n") == 1, err
+    from harness.validate import validate
+
+    with pytest.raises(ValueError, match=said.replace("`", ".")):
+        validate(load_suite(suite_path), overrides=(assignment,))
+
+
+def test_a_reader_gone_early_still_gets_every_report_file(suite_path, tmp_path):
+    """`validate ... --junit r.xml | head -1`: the files are written before the table is
+    printed, so a closed pipe cuts the printing short, never the report CI reads."""
+    import os
+    import subprocess
+    import sys
+
+    read, write = os.pipe()
+    os.close(read)
+    with os.fdopen(write, "w") as stdout:
+        done = subprocess.run([sys.executable, "-m", "harness", "validate", str(suite_path),
+                               "--fixed", "--workers", "1", "--quiet", "--json", "v.json",
+                               "--junit", "v.xml"], cwd=tmp_path, stdout=stdout,
+                              stderr=subprocess.PIPE, text=True, timeout=300)
+    assert done.returncode == 141 and done.stderr == "", done.stderr
+    assert json.loads((tmp_path / "v.json").read_text())["checks"]
+    assert (tmp_path / "v.xml").read_text().startswith("<?xml")

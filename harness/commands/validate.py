@@ -76,16 +76,19 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
                           dask=dask, directory=out, progress=None if quiet else Progress(),
                           fixed=fixed, max_seeds=max_seeds, round_size=round_size,
                           worker_timeout=worker_timeout, overrides=overrides)
-    print(table_text(report))
+    # Every file first, then the table: a reader that goes away early (`| head`) cuts the
+    # printing short, never a report CI then finds missing.
+    wrote = []
     if json_path is not None:
         write_text(json_path, json_report(report))
-        print(f"wrote {json_path}")
+        wrote.append(f"wrote {json_path}")
     if junit is not None:
         write_text(junit, junit_xml(report))
-        print(f"wrote {junit}")
+        wrote.append(f"wrote {junit}")
     if html is not None:
         from harness.html_report import write_validate_report
 
-        print(f"wrote {write_validate_report(html, report)}  (open it from disk, or: "
-              f"python -m harness view {html})")
+        wrote.append(f"wrote {write_validate_report(html, report)}  (open it from disk, or: "
+                     f"python -m harness view {html})")
+    print("\n".join([table_text(report), *wrote]))
     return 1 if report.failed else 0

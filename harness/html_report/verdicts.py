@@ -92,8 +92,8 @@ def write_validate_report(directory: str | os.PathLike, report, *,
             entries.append({**verdict.to_dict(), "figure": figure, "worst": worst})
             sections.append(_check_section(anchor, verdict, figure, worst, check.metric))
         counts = report.counts()
-        title = f"validate {report.suite.name}: {report.controller}"
-        head = (f"<p>{_e(report.controller)}: <b>{counts['PASS']} passed, {counts['FAIL']} "
+        title = f"validate {report.suite.name}: {report.under_test}"
+        head = (f"<p>{_e(report.under_test)}: <b>{counts['PASS']} passed, {counts['FAIL']} "
                 f"failed, {counts['INCONCLUSIVE']} inconclusive</b> ({report.episodes} episodes "
                 f"run, {report.elapsed_s:.0f} s); suite <code>{_e(report.suite.path)}</code>. "
                 f"Each claim is judged on its statistic's 95 % interval (an anytime-valid "
@@ -107,7 +107,8 @@ def write_validate_report(directory: str | os.PathLike, report, *,
                        numeric={5})
         _write_page(root, title, head + table + "\n".join(sections),
                     {"kind": "validate", "suite": str(report.suite.path),
-                     "controller": report.controller, "counts": counts,
+                     "controller": report.controller, "overrides": list(report.overrides),
+                     "counts": counts,
                      "episodes": report.episodes, "elapsed_s": report.elapsed_s,
                      "checks": entries})
     return Path(directory) / "index.html"

@@ -20,7 +20,8 @@ class Report:
     call), fixed (fixed-n verdicts, --fixed), fixed_episodes (what --fixed runs: each
     configuration on the most seeds any check asks of it); rows (the campaign rows judged)
     and judged ((configuration, paired one or None, seeds) per verdict), for views that draw
-    what was judged (harness.html_report)."""
+    what was judged (harness.html_report); overrides (validate's, on the controller under
+    test)."""
 
     suite: Suite
     controller: str
@@ -31,6 +32,12 @@ class Report:
     fixed_episodes: int | None = None
     rows: object = dataclasses.field(default=None, compare=False, repr=False)
     judged: tuple = dataclasses.field(default=(), compare=False, repr=False)
+    overrides: tuple[str, ...] = ()  # applied to the controller under test (validate --set)
+
+    @property
+    def under_test(self) -> str:
+        """The controller under test as a reader must know it: with its --set values."""
+        return " ".join([self.controller, *(f"--set {a}" for a in self.overrides)])
 
     def counts(self) -> dict[str, int]:
         return {v: sum(1 for x in self.verdicts if x.status == v)
@@ -50,7 +57,8 @@ class Report:
 
     def to_dict(self) -> dict:
         return {"suite": str(self.suite.path), "controller": self.controller,
-                "counts": self.counts(), "episodes": self.episodes,
+                "overrides": list(self.overrides), "counts": self.counts(),
+                "episodes": self.episodes,
                 "mode": "fixed" if self.fixed else "sequential",
                 "fixed_episodes": self.fixed_episodes, "elapsed_s": self.elapsed_s,
                 "least_margin": self.least_margin,
@@ -89,7 +97,7 @@ def table_text(report: Report) -> str:
     counts = report.counts()
     against = ("" if report.fixed or report.fixed_episodes is None
                else f" of the {report.fixed_episodes} --fixed runs")
-    lines.append(f"{report.controller}: {counts[PASS]} passed, {counts[FAIL]} failed, "
+    lines.append(f"{report.under_test}: {counts[PASS]} passed, {counts[FAIL]} failed, "
                  f"{counts[INCONCLUSIVE]} inconclusive ({report.episodes} episodes run"
                  f"{against}, {report.elapsed_s:.0f} s)")
     return "\n".join(lines)
@@ -133,6 +141,8 @@ def junit_xml(report: Report) -> str:
     properties = ElementTree.SubElement(suite, "properties")
     ElementTree.SubElement(properties, "property", {"name": "controller",
                                                     "value": report.controller})
+    for assignment in report.overrides:  # validate --set: what was validated, not the default
+        ElementTree.SubElement(properties, "property", {"name": "set", "value": assignment})
     for v in report.verdicts:
         case = ElementTree.SubElement(suite, "testcase", {
             "classname": f"{report.suite.name}.{v.check.scenario}", "name": v.check.name,

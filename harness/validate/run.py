@@ -30,6 +30,12 @@ from harness.validate.report import Report
 from harness.validate.suite import Suite, under_test_of
 from harness.validate.verdicts import judge, nonconforming_seeds
 
+_DECIDED_BY_THE_CHECK = {
+    "controller": "the controller under test is validate's --controller (controller= from "
+                  "Python), not an override",
+    "sim.plant": "each check's plant is its suite's `sim` field, not an override",
+}
+
 
 def plan(suite: Suite, controller: str, overrides: Sequence[str] = ()
          ) -> list[tuple[Check, Configuration, Configuration | None]]:
@@ -37,7 +43,18 @@ def plan(suite: Suite, controller: str, overrides: Sequence[str] = ()
     scenario, overrides, plant and controller share one configuration, whose rows carry every
     requirement any of them judges. `overrides` apply after each check's own, to the
     configurations of the controller under test only (a check's fixed reference controller,
-    e.g. the open-loop plan, stays as the suite states it)."""
+    e.g. the open-loop plan, stays as the suite states it).
+
+    Raises:
+      ValueError: an override of what each check decides itself (its plant, and the
+        controller, which is `controller`): it would be ignored, and the replay lines, which
+        carry it, would then run another episode than the one judged.
+    """
+    for assignment in overrides:
+        key = assignment.partition("=")[0].strip()
+        if key in _DECIDED_BY_THE_CHECK:
+            raise ValueError(f"{assignment}: {_DECIDED_BY_THE_CHECK[key]}")
+
     def configs_of(check: Check, requirements=None) -> list[Configuration]:
         mine = [check.controller == UNDER_TEST]
         if check.statistic == "paired":
@@ -171,8 +188,9 @@ def validate(suite: Suite, *,
         from harness.validate.probability import run_probability_checks
 
         estimated, spent = run_probability_checks(suite, planned, executor, progress)
-    return _merged(suite, spec, planned, report, estimated, spent, fixed,
-                   time.perf_counter() - started)
+    return dataclasses.replace(_merged(suite, spec, planned, report, estimated, spent, fixed,
+                                       time.perf_counter() - started),
+                               overrides=tuple(overrides))
 
 
 def _merged(suite: Suite, controller: str, planned, report: Report | None, estimated: dict,

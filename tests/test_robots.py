@@ -139,7 +139,13 @@ def test_a_freeflyer_scenario_refuses_what_fits_only_the_point_mass():
                                 ("sensor.noise_std=0.01", "unknown key 'sensor.noise_std'")):
         with pytest.raises(ValueError, match=message):
             scenarios.with_overrides(ff, [assignment])
-    # ... and not offered: the keys --set lists for the robot are the ones it takes.
+    # ... and not offered: the keys --set lists for the robot are the ones it takes, and
+    # show's JSON holds no other.
+    from harness.commands.scenarios import _shown
+
+    shown = _shown(ff)
+    assert "mass" not in shown["sim"] and "density" not in shown["wind"]
+    assert "sensor" not in shown and shown["sim"]["timestep"] == ff.sim.timestep
     keys = scenarios.settable_keys(ff)
     assert not {"sim.mass", "sim.actuator_tau", "sensor.noise_std", "wind.density"} & set(keys)
     assert {"sim.timestep", "wind.gusts", "timing.delay_steps"} <= set(keys)

@@ -62,6 +62,8 @@ def test_unnamed_entries_keep_the_start_after_set():
     (["--param", "task.Q[px]=log[1,2]", "--param", "task.Q[px,py]=log[1,2]"],
      ["task.Q channel 'px' named by 'task.Q[px]=log[1,2]' and 'task.Q[px,py]=log[1,2]'"]),
     (["--param", "task.Q[px,px]=log[1,2]"], ["channel 'px' named twice in [px,px]"]),
+    # A range's own error is said of the text as given, selector and all.
+    (["--param", "task.Q[px,py]=log[0,1]"], ["'task.Q[px,py]=log[0,1]': log[LOW,HIGH] needs"]),
     (["--param", "task.Q[px,]=log[1,2]"], ["empty channel name", "KEY[NAME,NAME,...]"]),
     (["--param", "mpc.horizon[px]=int[5,30]"],
      ["channels select diagonal entries of task.Q, task.Q_terminal, task.R, not of "

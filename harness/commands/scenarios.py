@@ -32,9 +32,21 @@ def command_list(args) -> int:
 def command_show(args) -> int:
     scenario = resolve(args.scenario, args.overrides, sim=args.sim, controller=args.controller,
                        requires=args.requires)
-    print(json_text(scenario.to_dict(), indent=2, number_rows=True), end="")
+    print(json_text(_shown(scenario), indent=2, number_rows=True), end="")
     print(f"# settable with --set: {', '.join(scenarios.settable_keys(scenario))}")
     # The robot as comments after the JSON, so that the JSON above still parses alone.
     for line in robots.get(scenario.robot).describe(scenario.task):
         print(f"# {line}")
     return 0
+
+
+def _shown(scenario) -> dict:
+    """The config as JSON, without the point mass's plant keys on another robot: they are not
+    its keys (settable_keys leaves them out; --set refuses them as unknown)."""
+    data = scenario.to_dict()
+    if scenario.robot != "point-mass":
+        for key in scenarios.POINT_MASS_ONLY:
+            section, field = key.split(".")
+            data.get(section, {}).pop(field, None)
+        data = {k: v for k, v in data.items() if v != {}}
+    return data

@@ -36,6 +36,7 @@ from harness.scenarios.configurations import (
 )
 from harness.scenarios.named import builtin_names, get, names
 from harness.scenarios.overrides import (
+    POINT_MASS_ONLY,
     config_hash,
     settable_keys,
     with_overrides,
@@ -43,7 +44,8 @@ from harness.scenarios.overrides import (
 )
 
 __all__ = ["AIR_DENSITY", "AIR_VISCOSITY", "BUILTIN_CONTROLLERS", "GUSTS", "INTEGRATORS",
-           "LATENCIES", "MAX_CPU_FACTOR", "MODELS_DIR", "PLANTS", "Configuration", "Scenario",
+           "LATENCIES", "MAX_CPU_FACTOR", "MODELS_DIR", "PLANTS", "POINT_MASS_ONLY",
+           "Configuration", "Scenario",
            "SensorConfig", "SimConfig", "Sweep", "TimingConfig", "WindConfig", "builtin_names",
            "config_hash",
            "configurations", "get", "names", "parse_sweep", "replay_words", "resolve",

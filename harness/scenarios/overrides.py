@@ -41,7 +41,7 @@ def with_requirements(scenario: Scenario, specs: list[str]) -> Scenario:
 # Another robot's plant has no physics for these: its mass and thrusters are its MJCF's, it
 # measures its state exactly, and its wind is kicks and force gusts (the air's density and
 # viscosity act only through wind.gusts=air, which only the point mass flies).
-_POINT_MASS_ONLY = frozenset([f"sim.{name}" for name, _ in POINT_MASS_SIM]
+POINT_MASS_ONLY = frozenset([f"sim.{name}" for name, _ in POINT_MASS_SIM]
                              + ["sensor.noise_std", "wind.density", "wind.viscosity"])
 
 def settable_keys(scenario: Scenario) -> list[str]:
@@ -61,7 +61,7 @@ def settable_keys(scenario: Scenario) -> list[str]:
         else:
             keys.append(f.name)
     if scenario.robot != "point-mass":  # what the robot's plant has no physics for
-        keys = [k for k in keys if k not in _POINT_MASS_ONLY]
+        keys = [k for k in keys if k not in POINT_MASS_ONLY]
     return keys
 
 

@@ -101,7 +101,11 @@ def parse_param(text: str) -> Param:
     if kind not in KINDS:
         raise ParameterError(f"`param` {text!r}: unknown kind {kind!r}; expected {ACCEPTED}")
     if selected is not None:
-        param = parse_param(text[:found.start(2) - 1] + text[found.end(2) + 1:])
+        whole = text[:found.start(2) - 1] + text[found.end(2) + 1:]
+        try:
+            param = parse_param(whole)
+        except ParameterError as error:  # said of the text as the user gave it
+            raise ParameterError(str(error).replace(repr(whole), repr(text), 1)) from None
         return dataclasses.replace(param, text=text,
                                    channels=weights.parse_channels(text, selected))
     if kind == "choice":

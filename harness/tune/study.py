@@ -212,7 +212,8 @@ def open_study(study: Study):
     elif stored != spec:
         theirs = json.loads(stored)
         differ = [k for k in theirs if theirs.get(k) != study.spec().get(k)]
-        said = "; ".join(f"{k}: {theirs[k]}" for k in differ)
+        mine = study.spec()
+        said = "; ".join(f"{k}: {theirs[k]}, given {mine.get(k)}" for k in differ)
         raise ParameterError(f"`storage` {study.storage}: study {study.name!r} was made for "
                              f"other {', '.join(differ)} ({said}); give the same options, or "
                              f"another `out` or `study`")

@@ -163,3 +163,19 @@ def test_a_reader_gone_early_still_gets_every_report_file(suite_path, tmp_path):
     assert done.returncode == 141 and done.stderr == "", done.stderr
     assert json.loads((tmp_path / "v.json").read_text())["checks"]
     assert (tmp_path / "v.xml").read_text().startswith("<?xml")
+
+
+def test_a_parameter_the_controller_never_reads_is_said(tmp_path, capsys):
+    """The weak PD never reads task.Q: every trial scores the same, and tune says the
+    parameters may not reach the controller instead of presenting a 'best'."""
+    argv = ["tune", "mpc-wind", "--sim", "analytic", "--controller",
+            "user_controllers:make_weak_pd", "--param", "task.Q[px,py]=log[0.5,5]",
+            "--trials", "2", "--seeds", "2", "--verify-seeds", "0", "--workers", "1",
+            "--out", str(tmp_path / "out"), "--seed", "0", "--quiet", "--pruner", "none"]
+    assert cli.main(argv) == 0
+    assert "warning: every complete trial scored the same" in capsys.readouterr().out
+    # ... and the shipped MPC, which reads it, is not warned about.
+    mpc = [a for a in argv if a not in ("--controller", "user_controllers:make_weak_pd")]
+    mpc[mpc.index("--out") + 1] = str(tmp_path / "mpc")
+    assert cli.main(mpc) == 0
+    assert "warning" not in capsys.readouterr().out

@@ -311,6 +311,11 @@ def _summary(study: Study, trials, best, verification, held_out) -> dict:
                      f"{study.objectives[0].label})")
     else:
         lines.append(f"best: trial {best[0].number}: {' '.join(best[0].user_attrs['assignments'])}")
+    scored = {tuple(t.values) for t in trials if t.state.name == "COMPLETE"}
+    if len(scored) == 1 and sum(t.state.name == "COMPLETE" for t in trials) > 1:
+        lines.append("warning: every complete trial scored the same: the parameters may not "
+                     "reach the controller (a user's controller reads only what its "
+                     "reset(task) takes; mpc.* are the built-in MPC's)")
     if verification is not None and "reports" in verification:
         lines += suite_lines(verification, best[0].values[0])
     elif verification is not None:

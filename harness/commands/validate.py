@@ -52,7 +52,8 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
     try:  # and --set in every check, on the configurations it applies to (validate's plan)
         plan(loaded, under_test, tuple(overrides))
     except ValueError as error:
-        raise ValueError(f"--set: {' '.join(str(error).split())}") from None
+        said = " ".join(str(error).split())
+        raise ValueError(said if said.startswith("--set") else f"--set: {said}") from None
     if under_test not in robots.builtin_controllers():
         from harness.experiment import load_factory
 

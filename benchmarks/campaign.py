@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as cf
+import functools
 import os
 import subprocess
 import sys
@@ -28,16 +29,18 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def physics(episodes: int) -> float:
-    """Run `episodes` bare RK4 episodes in this process; return its wall time."""
+def physics(episodes: int, model: str = "point_mass.xml", intervals: int = 51,
+            low: float = -1.0, high: float = 1.0) -> float:
+    """Run `episodes` bare RK4 episodes of models/MODEL in this process (`intervals` held
+    controls drawn in [low, high], 100 mj_step each); return its wall time."""
     import mujoco
     import numpy as np
 
-    model = mujoco.MjModel.from_xml_path(str(ROOT / "models" / "point_mass.xml"))
+    model = mujoco.MjModel.from_xml_path(str(ROOT / "models" / model))
     model.opt.timestep = 0.001
     model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
     data = mujoco.MjData(model)
-    controls = np.random.default_rng(0).uniform(-1, 1, (51, model.nu))
+    controls = np.random.default_rng(0).uniform(low, high, (intervals, model.nu))
     started = time.perf_counter()
     for _ in range(episodes):
         mujoco.mj_resetData(model, data)
@@ -47,11 +50,13 @@ def physics(episodes: int) -> float:
     return time.perf_counter() - started
 
 
-def floor(episodes: int, context) -> float:
+def floor(episodes: int, context=None, **robot) -> float:
+    """`episodes` of physics(**robot) split over 2 processes: their wall seconds."""
+    run = functools.partial(physics, **robot)
     with cf.ProcessPoolExecutor(2, mp_context=context) as pool:
-        pool.submit(physics, 1).result()  # the workers exist and have imported MuJoCo
+        pool.submit(run, 1).result()  # the workers exist and have imported MuJoCo
         started = time.perf_counter()
-        list(pool.map(physics, [episodes // 2, episodes - episodes // 2]))
+        list(pool.map(run, [episodes // 2, episodes - episodes // 2]))
         return time.perf_counter() - started
 
 

@@ -18,7 +18,6 @@ episodes' floor what this one can.
 from __future__ import annotations
 
 import argparse
-import concurrent.futures as cf
 import os
 import subprocess
 import sys
@@ -26,34 +25,15 @@ import tempfile
 import time
 from pathlib import Path
 
+from campaign import floor  # benchmarks/campaign.py (this script's directory is on sys.path)
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def physics(episodes: int) -> float:
-    """`episodes` bare RK4 episodes of models/freeflyer.xml in this process: wall seconds."""
-    import mujoco
-    import numpy as np
-
-    model = mujoco.MjModel.from_xml_path(str(ROOT / "models" / "freeflyer.xml"))
-    model.opt.timestep = 0.001
-    model.opt.integrator = mujoco.mjtIntegrator.mjINT_RK4
-    data = mujoco.MjData(model)
-    controls = np.random.default_rng(0).uniform(0.0, 1.5, (200, model.nu))
-    started = time.perf_counter()
-    for _ in range(episodes):
-        mujoco.mj_resetData(model, data)
-        for u in controls:
-            data.ctrl[:] = u
-            mujoco.mj_step(model, data, 100)
-    return time.perf_counter() - started
-
-
 def physics_floor(episodes: int) -> float:
-    with cf.ProcessPoolExecutor(2) as pool:
-        pool.submit(physics, 1).result()  # the workers exist and have imported MuJoCo
-        started = time.perf_counter()
-        list(pool.map(physics, [episodes // 2, episodes - episodes // 2]))
-        return time.perf_counter() - started
+    """benchmarks/campaign.py's floor on the free-flyer's MJCF: 200 intervals of a held thrust
+    in [0, 1.5] N."""
+    return floor(episodes, model="freeflyer.xml", intervals=200, low=0.0, high=1.5)
 
 
 def campaign(scenario: str, episodes: int) -> tuple[float, float]:

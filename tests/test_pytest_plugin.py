@@ -25,21 +25,23 @@ def test_the_plugin_is_registered_by_the_entry_point(pytester):
 
 
 # Episodes run in worker processes: the inner pytest runs in a subprocess of its own (in-process,
-# pytester's restored sys.modules would hand the pool re-imported, unpicklable functions).
-def test_the_documented_example_passes_on_the_shipped_mpc(example):
-    result = example.runpytest_subprocess("test_controller.py", "-p", "no:cacheprovider")
-    result.assert_outcomes(passed=1)
-
-
-def test_an_idle_controller_fails_with_the_verdict_table_and_replay_commands(example):
+# pytester's restored sys.modules would hand the pool re-imported, unpicklable functions). One
+# inner session runs both files, as a user's suite would: each subprocess costs its imports and
+# a fork server (~5 s of CPU), the episodes a fraction of a second.
+def test_the_example_passes_on_the_shipped_mpc_and_an_idle_controller_fails_with_its_table(
+        example):
     example.makepyfile(test_idle="""
         def test_idle(harness_validate):
             harness_validate("idle_controller:make_idle", suite="quick_suite.toml",
                              fixed=True, workers=1)
         """)
-    result = example.runpytest_subprocess("test_idle.py", "-p", "no:cacheprovider")
-    result.assert_outcomes(failed=1)
+    result = example.runpytest_subprocess("test_controller.py", "test_idle.py", "-rA",
+                                          "-p", "no:cacheprovider")
+    result.assert_outcomes(passed=1, failed=1)
     out = result.stdout.str()
+    # Which passed: the documented example (-rA lists each outcome by name).
+    assert "PASSED test_controller.py::test_the_shipped_mpc_holds_on" in out
+    assert "FAILED test_idle.py::test_idle" in out
     table = [
         "idle_controller:make_idle on suite quick_suite: 1 check(s) FAIL: "
         "'the controller holds on in the wind'",

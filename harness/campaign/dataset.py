@@ -67,15 +67,42 @@ def _parts(directory: Path) -> list[Path]:
     return parts
 
 
-def _read_part(path: Path, columns: Sequence[str] | None) -> pa.Table:
+# Parts read before, without their path arrays: a part is never rewritten once renamed into
+# place (PartWriter), so one whose file is the same (inode, size, mtime) is the same table. A
+# sequential validate resumes each configuration's directory every round and reads all of its
+# parts twice a round (the seeds done, then the rows): 1 462 reads for the shipped suite's 36
+# rounds, ~30 % of its wall time, where 266 episodes make ~80 parts. Bounded in rows, least
+# recently read first out; a campaign's final table is the size of its rows anyway.
+_CACHE: collections.OrderedDict[Path, tuple[tuple[int, int, int], pa.Table]] = (
+    collections.OrderedDict())
+CACHE_ROWS = 100_000
+_cached_rows = 0
+
+
+def _read_part(path: Path, *, arrays: bool) -> pa.Table:
+    """The part's columns, its path arrays only with `arrays` (the recording's: not cached)."""
     try:
-        names = pq.read_schema(path).names
-        wanted = None if columns is None else [c for c in columns if c in names]
-        return pq.read_table(path, columns=wanted)
+        stat = path.stat()
+        key = (stat.st_ino, stat.st_size, stat.st_mtime_ns)
+        if not arrays and path in _CACHE and _CACHE[path][0] == key:
+            _CACHE.move_to_end(path)
+            return _CACHE[path][1]
+        file = pq.ParquetFile(path)
+        names = file.schema_arrow.names
+        table = file.read(columns=None if arrays else [c for c in names if c not in PATH])
     except (OSError, pa.ArrowException) as error:
         reason = " ".join(str(error).split())
         raise ParameterError(f"`directory` {path}: not a readable Parquet part ({reason}); "
                              f"move it out, and --resume runs its episodes again") from None
+    if not arrays:
+        global _cached_rows
+        if path in _CACHE:  # the file changed: its old table goes
+            _cached_rows -= _CACHE.pop(path)[1].num_rows
+        _CACHE[path] = key, table
+        _cached_rows += table.num_rows
+        while _cached_rows > CACHE_ROWS and len(_CACHE) > 1:
+            _cached_rows -= _CACHE.popitem(last=False)[1][1].num_rows
+    return table
 
 
 def read_rows(directory: str | os.PathLike, *, columns: Sequence[str] | None = None,
@@ -95,11 +122,11 @@ def read_rows(directory: str | os.PathLike, *, columns: Sequence[str] | None = N
     parts = _parts(Path(directory))
     if not parts:
         return None
-    keyed = None if columns is None else list(dict.fromkeys([*columns, "config_hash", "seed"]))
-    tables = [_read_part(p, keyed) for p in parts]
-    if columns is None and not arrays:
-        tables = [t.drop_columns([c for c in PATH if c in t.column_names]) for t in tables]
+    arrays = arrays or any(c in PATH for c in columns or ())
+    tables = [_read_part(p, arrays=arrays) for p in parts]
     _refuse_duplicates(parts, tables)
+    if columns is not None:
+        tables = [t.select([c for c in columns if c in t.column_names]) for t in tables]
     table = pa.concat_tables(tables, promote_options="permissive")
     return table if columns is None else table.select(list(columns))
 

@@ -51,3 +51,19 @@ def test_a_campaign_re_runs_one_seed_in_replay_every_spread_over_its_chunks(tmp_
     assert checked == [74, 174, 274, 357]
     assert len(checked) == 400 // REPLAY_EVERY
     assert all(r[REPLAYED] == 1.0 for r in rows if r["seed"] in checked)
+
+
+def test_rounds_of_a_resumed_campaign_check_one_episode_in_replay_every_too(tmp_path):
+    """validate's rounds resume a directory 5 seeds at a time: the first checks one seed (none
+    there was checked), the rest only where the count passes episode 50, 150, ... (each round
+    re-ran one seed before: 1 in 5)."""
+    configs = quick(controller="user_controllers:make_brake")
+    for n in range(5, 65, 5):
+        result = run(tmp_path / "c", range(n), configs=configs, resume=True)
+    rows = result.rows.to_pylist()
+    # One worker: 5 new seeds are chunks of 2, 1, 1, 1; the first round's last (seed 4), and
+    # the chunk holding episode 50 (seeds 50-51) re-run their last seed.
+    assert sorted(r["seed"] for r in rows if r.get(REPLAYED) is not None) == [4, 51]
+    assert replay_chunks([2, 1, 1, 1], start=5, ensure=False) == set()
+    assert replay_chunks([2, 1, 1, 1], start=49, ensure=False) == {0}
+    assert replay_chunks([2, 1, 1, 1], start=5) == {3}

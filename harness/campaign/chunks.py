@@ -36,16 +36,26 @@ def chunk_sizes(todo: int, workers: int) -> list[int]:
 REPLAY_EVERY = 100
 
 
-def replay_chunks(sizes: Sequence[int]) -> set[int]:
+def replay_chunks(sizes: Sequence[int], *, start: int = 0, ensure: bool = True) -> set[int]:
     """Which of a configuration's chunks (of `sizes` seeds, in order) re-run their last seed
-    on a fresh controller: those holding its seed number 50, 150, 250, ... (one every
+    on a fresh controller: those holding its episode number 50, 150, 250, ... (one every
     REPLAY_EVERY, none in the first chunk of a large campaign, which a worker runs on a fresh
-    Setup), or the last chunk when there are fewer seeds: every campaign call checks every
-    configuration at least once."""
-    checked, start = set(), 0
+    Setup), or, with `ensure`, the last chunk when none does: every configuration is checked
+    at least once.
+
+    Args:
+      start: the configuration's episodes already on disk (a resume): the count goes on from
+        there, so that validate's rounds of a few seeds each check one in REPLAY_EVERY too.
+      ensure: False when one of those episodes was checked already (run_campaigns asks the
+        directory): a resume owes no check of its own. Validate's rounds re-ran a seed every
+        round otherwise: 70 extra episodes, ~25 %, on the shipped suite's 266.
+    """
+    checked, begin = set(), start
     for k, size in enumerate(sizes):
-        first = -(-(start - REPLAY_EVERY // 2) // REPLAY_EVERY)  # the marks in [start, end)
-        if REPLAY_EVERY * first + REPLAY_EVERY // 2 < start + size:
+        first = -(-(begin - REPLAY_EVERY // 2) // REPLAY_EVERY)  # the marks in [begin, end)
+        if REPLAY_EVERY * first + REPLAY_EVERY // 2 < begin + size:
             checked.add(k)
-        start += size
-    return checked or {len(sizes) - 1} if sizes else set()
+        begin += size
+    if not checked and ensure and sizes:
+        checked = {len(sizes) - 1}
+    return checked

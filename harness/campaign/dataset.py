@@ -25,7 +25,7 @@ import pyarrow.parquet as pq
 from harness.campaign import version
 from harness.campaign.lock import LOCK, exclusive
 from harness.campaign.manifest import CODE_COLUMN, FORMAT, MANIFEST, Manifest
-from harness.campaign.rows import ARRAYS, IDENTITY, PATH
+from harness.campaign.rows import ARRAYS, IDENTITY, PATH, REPLAYED
 from harness.errors import ParameterError
 from harness.files import atomic_path, check_writable, write_text
 from harness.scenarios import Configuration
@@ -363,6 +363,18 @@ def requested_rows(directory: Path, configs: Sequence[Configuration], seeds: ran
                    pc.and_(pc.greater_equal(table.column("seed"), seeds.start),
                            pc.less_equal(table.column("seed"), seeds[-1])))
     return table.filter(mask)
+
+
+def replayed_configurations(directory: Path) -> set[str]:
+    """The config_hash of each configuration with a row in `directory` that was re-run on a
+    fresh controller (a non-null `replayed`)."""
+    import pyarrow.compute as pc
+
+    table = read_rows(directory)
+    if table is None or REPLAYED not in table.column_names:
+        return set()
+    checked = table.filter(pc.is_valid(table.column(REPLAYED)))
+    return set(checked.column("config_hash").to_pylist())
 
 
 def remove_empty(directory: Path) -> None:

@@ -26,6 +26,7 @@ from harness.campaign.dataset import (
     PartWriters,
     exclusive,
     prepare_directory,
+    replayed_configurations,
     requested_rows,
     sweep_types,
 )
@@ -195,7 +196,8 @@ def run_campaigns(jobs: Sequence[Job], *, executor: CampaignExecutor | None = No
                                                allow_version_mix=allow_version_mix)
             writers.append(PartWriter(job.directory, manifest, sweep_types(job.configs),
                                       flush_rows=flush_rows, flush_seconds=flush_seconds))
-            work.append((job.configs, job.seeds, done))
+            work.append((job.configs, job.seeds, done,
+                         replayed_configurations(job.directory) if done else set()))
         started = time.perf_counter()
         if executor is None:
             executor = stack.enter_context(open_executor(workers=workers))
@@ -236,25 +238,28 @@ def _as_range(seeds: Iterable[int]) -> range:
     return range(values[0], values[-1] + 1)
 
 
-def _execute(work: Sequence[tuple[Sequence[Configuration], range, set[tuple[str, int]]]],
+def _execute(work: Sequence[tuple[Sequence[Configuration], range, set[tuple[str, int]],
+                                  set[str]]],
              executor: CampaignExecutor, writers: PartWriters,
              progress: Progress | None) -> int:
     """Schedule the chunks not on disk, write rows as they come, re-run a dead worker's once.
 
     Args:
-      work: per campaign, its configurations, seeds, and the (config_hash, seed) pairs on
-        disk; writers holds its PartWriter at the same index.
+      work: per campaign, its configurations, seeds, the (config_hash, seed) pairs on disk,
+        and the configurations with a replay-checked row there; writers holds its PartWriter
+        at the same index.
 
     Returns the number of chunks whose worker died.
     """
     pending: collections.deque[Chunk] = collections.deque()
     asked = 0
-    for job, (configs, seeds, done) in enumerate(work):
+    for job, (configs, seeds, done, replayed) in enumerate(work):
         asked += len(seeds) * len(configs)
         for config in configs:
             todo = [s for s in seeds if (config.config_hash, s) not in done]
             sizes = chunk_sizes(len(todo), executor.workers)
-            checked = replay_chunks(sizes)
+            checked = replay_chunks(sizes, start=sum(h == config.config_hash for h, _ in done),
+                                    ensure=config.config_hash not in replayed)
             ends = itertools.accumulate(sizes)
             pending += [Chunk(config, tuple(todo[end - size:end]), False, k in checked, job)
                         for k, (size, end) in enumerate(zip(sizes, ends, strict=True))]

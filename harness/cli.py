@@ -6,6 +6,7 @@ the user typed are one line on stderr and exit code 2, never a traceback.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import sys
@@ -33,6 +34,9 @@ ERRORS: tuple[tuple[tuple[type[BaseException], ...], str, int], ...] = (
     ((EstimateError,), "estimate failed", 1),
     ((OSError,), "error", 2),
 )
+# `--json -` and `--junit -`: the document on standard output, through this name (files.py
+# writes it through descriptor 1, after what was printed before).
+STANDARD_OUTPUT = "/dev/stdout"
 INTERRUPTED = 130
 BROKEN_PIPE = 128 + 13  # SIGPIPE's status, as a shell reports a filter cut short
 
@@ -150,9 +154,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser().parse_args(argv)
         args.outputs = outputs
+        # With a document on standard output, what the command prints for a reader (its
+        # table, its "wrote" lines) goes to stderr: stdout then holds the document alone.
+        printed = (contextlib.redirect_stdout(sys.stderr) if _to_standard_output(args)
+                   else contextlib.nullcontext())
         # OpenBLAS threads on 20 x 20 MPC matrices spin the other core and double the solve
         # time (measured 300 vs 174 us); a run is one thread, campaigns add processes.
-        with threadpool_limits(limits=1, user_api="blas"):
+        with threadpool_limits(limits=1, user_api="blas"), printed:
             code = COMMANDS[args.command](args)
         sys.stdout.flush()  # a reader gone shows here, in the handlers below, not at exit
         return code
@@ -170,6 +178,25 @@ def main(argv: list[str] | None = None) -> int:
         return BROKEN_PIPE
     except Exception as error:
         return _report(error, outputs)
+
+
+def _to_standard_output(args) -> bool:
+    """`--json -` or `--junit -` (any command's): True, and the option set to standard output.
+
+    Raises:
+      UsageError: `--html -` (a report is a directory), or two documents on standard output.
+    """
+    if getattr(args, "html", None) == "-":
+        raise UsageError("--html -: a report is a directory of files, which standard output "
+                         "cannot hold; give a directory name (- is accepted by --json and "
+                         "--junit)")
+    dashed = [flag for flag in ("json", "junit") if getattr(args, flag, None) == "-"]
+    if len(dashed) > 1:
+        raise UsageError("--json - and --junit - both name standard output; give one of them "
+                         "a file")
+    for flag in dashed:
+        setattr(args, flag, STANDARD_OUTPUT)
+    return bool(dashed)
 
 
 def _report(error: Exception, outputs: Outputs) -> int:

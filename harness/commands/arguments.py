@@ -18,6 +18,9 @@ from harness.parallel import WORKER_TIMEOUT
 from harness.plants import DEFAULT_TOLERANCE
 from harness.seeds import seed_problem
 
+# Said by every --json and --junit (harness.cli does it): `-` is standard output.
+DASH = "; - writes it to standard output, and what the command prints then goes to stderr"
+
 
 def _seed(text: str) -> int:
     """--seed, checked by harness.seeds before any planning."""
@@ -97,7 +100,7 @@ def parser() -> argparse.ArgumentParser:
     run = commands.add_parser("run", help="run one scenario and print a summary")
     _scenario_options(run)
     run.add_argument("--seed", type=_seed, help="wind seed (default 0)")
-    run.add_argument("--json", metavar="PATH", help="write the result as JSON")
+    run.add_argument("--json", metavar="PATH", help="write the result as JSON" + DASH)
     run.add_argument("--trajectory", metavar="FILE.parquet", type=_parquet,
                      help="write the executed states, controls and wind at the control rate "
                      "and at the physics rate as Parquet (columns named by the robot's "
@@ -172,7 +175,7 @@ def _add_search(p, *, budget: int) -> None:
     _add_executor(p)
     p.add_argument("--out", metavar="DIR", help="where its files go (default "
                    "recordings/search/<command>-<scenario>)")
-    p.add_argument("--json", metavar="PATH", help="also write the result as JSON")
+    p.add_argument("--json", metavar="PATH", help="also write the result as JSON" + DASH)
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
 
 
@@ -233,7 +236,7 @@ def _add_campaign(campaign) -> None:
                           help="write no campaign.rrd")
     campaign.add_argument("--png", action="store_true", help="also write the ECDF of the final "
                           "error and, for a sweep, success rate against the swept value")
-    campaign.add_argument("--json", metavar="PATH", help="also write the summary here")
+    campaign.add_argument("--json", metavar="PATH", help="also write the summary here" + DASH)
     campaign.add_argument("--html", metavar="DIR", help="also write a report for a browser "
                           "(the table, figures, worst seeds replayed and recorded) in DIR")
     campaign.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -253,8 +256,9 @@ def _add_validate(check_suite) -> None:
                              "check's reference controller keeps the suite's values)")
     _add_executor(check_suite)
     check_suite.add_argument("--junit", metavar="PATH", help="also write a JUnit XML report "
-                             "(one testcase per check) for CI")
-    check_suite.add_argument("--json", metavar="PATH", help="also write the verdicts as JSON")
+                             "(one testcase per check) for CI" + DASH)
+    check_suite.add_argument("--json", metavar="PATH",
+                             help="also write the verdicts as JSON" + DASH)
     check_suite.add_argument("--html", metavar="DIR", help="also write a report for a browser "
                              "(verdicts, figures, failing seeds replayed and recorded) in DIR")
     check_suite.add_argument("--out", metavar="DIR", help="keep the campaigns here (resumed "
@@ -314,7 +318,7 @@ def _add_tune(parser) -> None:
                         "sqlite:///DIR/study.db; postgresql://... for several machines)")
     parser.add_argument("--study", default="tune", metavar="NAME",
                         help="the study's name in the storage (default tune)")
-    parser.add_argument("--json", metavar="PATH", help="also write the result JSON here")
+    parser.add_argument("--json", metavar="PATH", help="also write the result JSON here" + DASH)
     parser.add_argument("--html", metavar="DIR", help="also write a report for a browser "
                         "(index.html: the trials, the best or the Pareto front, the held-out "
                         "check, Optuna's figures; needs matplotlib; python -m harness view DIR)")

@@ -252,14 +252,24 @@ def _checked(spec: str, factory: Callable[[], object], attribute: str
         except Exception as error:
             raise ControllerError(f"controller {spec!r}: {attribute}() raised "
                                   f"{type(error).__name__}: {error}") from error
-        missing = [m for m in ("reset", "act") if not callable(getattr(controller, m, None))]
+        missing = [m for m in ("reset(task)", "act(t, x)")
+                   if not callable(getattr(controller, m.partition("(")[0], None))]
         if missing:
             raise ControllerError(f"controller {spec!r}: {attribute}() returned "
-                                  f"{type(controller).__name__} without "
-                                  f"{' and '.join(missing)}(); see controllers.Controller")
+                                  f"{type(controller).__name__}, which has no "
+                                  f"{' and no '.join(missing)}; a controller needs reset(task) "
+                                  f"and act(t, x) -> u (controllers.Controller)")
         return controller
 
     return make
+
+
+def probe_factory(spec: str, _probed: set[str] = set()) -> None:  # noqa: B006 - once a spec
+    """One controller of `spec` made now, checked as an episode's is (validate's and tune's
+    refusal before any episode; run, campaign and falsify build theirs before one anyway)."""
+    if spec not in _probed:
+        load_factory(spec)()
+        _probed.add(spec)
 
 
 @dataclass(frozen=True, eq=False)

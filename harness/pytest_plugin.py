@@ -67,9 +67,9 @@ def validate_controller(controller: str | Callable[[], object] | object = "mpc",
 
     loaded = load_suite(suite)
     if isinstance(controller, str) and controller not in robots.builtin_controllers():
-        from harness.experiment import load_factory
+        from harness.experiment import probe_factory
 
-        load_factory(controller)  # a module that cannot be imported: one line, now
+        probe_factory(controller)  # no module, or no controller made: one line, now
     report = validate(loaded, controller=controller, overrides=overrides, seeds=seeds,
                       workers=workers,
                       directory=directory, fixed=fixed, max_seeds=max_seeds,

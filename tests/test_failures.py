@@ -80,7 +80,7 @@ def test_the_analytic_plant_treats_a_non_finite_state_the_same_way(task, plan):
     ("make_raising", "Raising.act() raised ValueError at t=0.500 s: matrix not positive"),
     ("make_raising_reset", "RaisingReset.reset() raised KeyError"),
     ("make_failing_factory", "make_failing_factory() raised RuntimeError: no licence"),
-    ("make_nothing", "returned object without reset and act"),
+    ("make_nothing", "returned object, which has no reset(task) and no act(t, x)"),
     ("make_bad_solve", "last_solve at t=0.000 s is a str, expected controllers.SolveInfo"),
     ("make_complex", "expected a control of shape (2,)"),
     ("make_column", "expected 2 finite numbers of shape (2,)"),

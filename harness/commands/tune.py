@@ -88,9 +88,9 @@ def build(args) -> tuple[Study, range | None, Path]:
     if isinstance(problem, Problem):
         controller = problem.configuration(()).scenario.controller
     if controller is not None and controller not in scenarios.BUILTIN_CONTROLLERS:
-        from harness.experiment import load_factory
+        from harness.experiment import probe_factory
 
-        load_factory(controller)  # a module that cannot be imported fails now, in one line
+        probe_factory(controller)  # no module, or no controller made: now, in one line
     return study, held_out, out
 
 

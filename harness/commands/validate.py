@@ -55,9 +55,9 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
         said = " ".join(str(error).split())
         raise ValueError(said if said.startswith("--set") else f"--set: {said}") from None
     if under_test not in robots.builtin_controllers():
-        from harness.experiment import load_factory
+        from harness.experiment import probe_factory
 
-        load_factory(under_test)  # a module that cannot be imported fails now, in one line
+        probe_factory(under_test)  # no module, or no controller made: now, in one line
     check_executor_options(workers, dask, worker_timeout)
     distinct({"--junit": junit, "--json": json_path})
     if out is not None:  # a report inside --out's campaigns (DIR/seeds-N/) would replace one

@@ -114,9 +114,9 @@ def resolved(label: str, check: Check) -> list[Configuration]:
             out.append(configuration_of(check, controller))
             check_budgets([out[-1]])  # fits, as run requires
             if controller not in robots.builtin_controllers():
-                from harness.experiment import load_factory
+                from harness.experiment import probe_factory
 
-                load_factory(controller)  # a module that cannot be imported: bad input
+                probe_factory(controller)  # no module, or no controller made: now
     except ValueError as error:
         raise SuiteError(f"{label}: {error}") from None
     return out

@@ -149,10 +149,13 @@ def validate(suite: Suite, *,
       ValueError: a controller or an override that does not resolve in some check, or a
         controller of this process only with `workers`, `dask` or an executor's workers.
     """
-    from harness.experiment import is_local
+    from harness import robots
+    from harness.experiment import is_local, probe_factory
 
     spec = controller_spec(under_test_of(suite) if controller is None else controller)
     planned = plan(suite, spec, tuple(overrides))
+    if spec not in robots.builtin_controllers():
+        probe_factory(spec)  # a factory making no controller: refused before any episode
     with contextlib.ExitStack() as stack:
         if executor is None:
             if is_local(spec):

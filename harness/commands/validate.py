@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from harness import robots
 from harness.campaign import MAX_EPISODES
+from harness.campaign.dataset import RESULTS
 from harness.campaign.progress import Progress
 from harness.commands.preamble import check_executor_options, distinct, refuse_inside
-from harness.errors import flags_named
+from harness.errors import PROG, flags_named
 from harness.files import check_writable, write_text
 from harness.parallel import WORKER_TIMEOUT
 from harness.seeds import count_problem
@@ -72,11 +75,17 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
         from harness.html_report import check_target
 
         check_target(html, inside={"--json": json_path, "--junit": junit, "--out": out})
-    with flags_named(FLAGS):
-        report = validate(loaded, controller=under_test, seeds=seeds, workers=workers,
-                          dask=dask, directory=out, progress=None if quiet else Progress(),
-                          fixed=fixed, max_seeds=max_seeds, round_size=round_size,
-                          worker_timeout=worker_timeout, overrides=overrides)
+    try:
+        with flags_named(FLAGS):
+            report = validate(loaded, controller=under_test, seeds=seeds, workers=workers,
+                              dask=dask, directory=out, progress=None if quiet else Progress(),
+                              fixed=fixed, max_seeds=max_seeds, round_size=round_size,
+                              worker_timeout=worker_timeout, overrides=overrides)
+    except KeyboardInterrupt:
+        if out is None:  # the campaigns were in a temporary directory, gone with it
+            raise
+        print(f"{PROG}: {_interrupted(out, fixed)}", file=sys.stderr)
+        return 130
     # Every file first, then the table: a reader that goes away early (`| head`) cuts the
     # printing short, never a report CI then finds missing.
     wrote = []
@@ -93,3 +102,12 @@ def command(*, suite: str | None, controller: str | None, seeds: int | None,
                      f"python -m harness view {html})")
     print("\n".join([table_text(report), *wrote]))
     return 1 if report.failed else 0
+
+
+def _interrupted(out: str, fixed: bool) -> str:
+    """Ctrl-C's line with --out: what DIR keeps (as `campaign --out` says it), no report."""
+    what = "episode" if fixed else "round"
+    if not any(Path(out).glob(f"*/{RESULTS}/part-*")):
+        return f"interrupted before any {what} finished; no report was written"
+    return (f"interrupted; the finished {what}s are kept in {out} (run the same command to "
+            f"resume); no report was written")

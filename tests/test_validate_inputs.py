@@ -91,3 +91,30 @@ def test_reports_inside_the_kept_campaigns_are_refused(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "inside --out" in err, err
     assert not kept.exists()
+
+
+FREEFLYER_CHECK = '''
+[[check]]
+name = "the free-flyer lands"
+scenario = "ff-wind"
+metric = "final_position_error"
+statistic = "median"
+comparator = "<="
+threshold = 0.1
+seeds = 4
+'''
+
+
+@pytest.mark.parametrize("assignment, check, robot", [
+    ("task.a_max=3", "the free-flyer lands", "robot freeflyer"),
+    ("mpc.position_weight=2", "lands", "robot point-mass"),
+])
+def test_a_set_key_one_robot_lacks_names_the_check_and_its_robot(assignment, check, robot,
+                                                                 tmp_path, capsys):
+    path = tmp_path / "mixed.toml"
+    path.write_text(CHECK + FREEFLYER_CHECK)
+    assert main(["validate", str(path), "--set", assignment]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1, err
+    assert f"--set: check {check!r} (scenario " in err and f", {robot}): unknown key" in err, err
+    assert err.count("robot ") == 1, err  # said once

@@ -110,7 +110,7 @@ def resolved(label: str, check: Check) -> list[Configuration]:
     """
     out = []
     try:
-        for controller in controllers_of(check, _robot_of(check).default_controller):
+        for controller in controllers_of(check, robot_of(check).default_controller):
             out.append(configuration_of(check, controller))
             check_budgets([out[-1]])  # fits, as run requires
             if controller not in robots.builtin_controllers():
@@ -138,7 +138,7 @@ def _short(value) -> str:
     return text if len(text) <= 40 else f"{text[:20]}...({len(text)} characters)"
 
 
-def _robot_of(check: Check) -> robots.Robot:
+def robot_of(check: Check) -> robots.Robot:
     return robots.get(scenarios.get(check.scenario).robot)
 
 

@@ -25,7 +25,13 @@ from harness.parallel import (
 from harness.scenarios import Configuration
 from harness.seeds import seed_range
 from harness.sequential import INCONCLUSIVE, PASS
-from harness.validate.check import UNDER_TEST, Check, configuration_of, controllers_of
+from harness.validate.check import (
+    UNDER_TEST,
+    Check,
+    configuration_of,
+    controllers_of,
+    robot_of,
+)
 from harness.validate.report import Report
 from harness.validate.suite import Suite, under_test_of
 from harness.validate.verdicts import judge, nonconforming_seeds
@@ -68,7 +74,13 @@ def plan(suite: Suite, controller: str, overrides: Sequence[str] = ()
     base = []
     wanted: dict[str, dict[str, str]] = {}
     for check in suite.checks:
-        configs = configs_of(check, [() for _ in controllers_of(check, controller)])
+        try:
+            configs = configs_of(check, [() for _ in controllers_of(check, controller)])
+        except ValueError as error:  # an override this check's robot does not take, say
+            robot = robot_of(check).name
+            said = str(error).replace(f" for robot {robot}", "")  # said once, in front
+            raise ValueError(f"check {check.name!r} (scenario {check.scenario}, robot "
+                             f"{robot}): {said}") from None
         for configuration in configs:
             needs = wanted.setdefault(configuration.config_hash, {})
             if check.requirement is not None:

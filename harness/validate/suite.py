@@ -25,10 +25,10 @@ from harness.validate.check import (
     UNDER_TEST,
     Check,
     _finite_number,
-    _robot_of,
     _short,
     overrides_and_sim,
     resolved,
+    robot_of,
 )
 from harness.validate.requirements import (
     Requirement,
@@ -277,7 +277,7 @@ def under_test_of(suite: Suite) -> str:
     Raises:
       SuiteError: the checks fly robots with different defaults (name the controller then).
     """
-    found = {_robot_of(check).default_controller for check in suite.checks}
+    found = {robot_of(check).default_controller for check in suite.checks}
     if len(found) > 1:
         raise SuiteError(f"suite {suite.path}: its checks fly robots whose default controllers "
                          f"differ ({', '.join(sorted(found))}); name the one under test")

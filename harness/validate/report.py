@@ -11,7 +11,7 @@ from xml.etree import ElementTree
 from harness.files import json_text
 from harness.tables import text_table
 from harness.validate.suite import Suite
-from harness.validate.verdicts import FAIL, INCONCLUSIVE, PASS, Verdict
+from harness.validate.verdicts import FAIL, INCONCLUSIVE, PASS, Verdict, wall_seconds
 
 
 @dataclass(frozen=True)
@@ -130,6 +130,16 @@ def xml_safe(text: str) -> str:
     return _NOT_XML.sub(lambda m: f"\\x{ord(m.group()):02x}", _ANSI.sub("", str(text)))
 
 
+def _seconds(report: Report, index: int, verdict: Verdict) -> float:
+    """The wall time of the episodes verdict `index` is judged on (JUnit's testcase time)."""
+    if verdict.estimate is not None:
+        return verdict.estimate.get("elapsed_s") or 0.0
+    if index >= len(report.judged):  # a Report built without what was judged
+        return 0.0
+    own, other, span = report.judged[index]
+    return sum(wall_seconds(report.rows, c, span) for c in (own, other))
+
+
 def junit_xml(report: Report) -> str:
     """One testsuite, one testcase per check: FAIL as <failure>, INCONCLUSIVE as <skipped>.
     Every text goes through xml_safe, so the file parses whatever a message held."""
@@ -143,10 +153,14 @@ def junit_xml(report: Report) -> str:
                                                     "value": report.controller})
     for assignment in report.overrides:  # validate --set: what was validated, not the default
         ElementTree.SubElement(properties, "property", {"name": "set", "value": assignment})
-    for v in report.verdicts:
+    suite.append(ElementTree.Comment(
+        " testcase time: the wall time of the episodes its verdict is judged on (their rows' "
+        "wall_s; a probability check's: its estimate's); checks sharing a campaign each count "
+        "its episodes, so the testcases' times may sum to more than the testsuite's "))
+    for index, v in enumerate(report.verdicts):
         case = ElementTree.SubElement(suite, "testcase", {
             "classname": f"{report.suite.name}.{v.check.scenario}", "name": v.check.name,
-            "time": "0"})
+            "time": f"{_seconds(report, index, v):.3f}"})
         details = "\n".join([v.reason] + [f"seed {w['seed']} ({w['why']}): {w['command']}"
                                           for w in v.worst])
         if v.status == FAIL:

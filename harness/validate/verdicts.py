@@ -162,6 +162,16 @@ def _rows(table: pa.Table, configuration: Configuration, seeds: range) -> pa.Tab
     return table.filter(mask).sort_by("seed")
 
 
+def wall_seconds(table: pa.Table | None, configuration: Configuration | None,
+                 seeds: range) -> float:
+    """The wall time of the configuration's episodes among `seeds`: their rows' wall_s summed
+    (an episode that raised has none; a resumed row keeps the time of the run that wrote it)."""
+    if (table is None or configuration is None or not len(seeds)
+            or "wall_s" not in table.column_names):
+        return 0.0
+    return float(pc.sum(_rows(table, configuration, seeds).column("wall_s")).as_py() or 0.0)
+
+
 def nonconforming_seeds(table: pa.Table, configuration: Configuration, seeds: range) -> list[int]:
     """The seeds among `seeds` whose plant was not its planning model where the scenario says
     it is (harness.stats.not_conforming)."""

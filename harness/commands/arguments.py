@@ -188,8 +188,9 @@ def _scenario_options(p, *, several=False, target="SCENARIO"):
     p.add_argument("--controller", metavar="NAME|MODULE:FACTORY",
                    help="controller: a built-in name or your own factory by import path")
     p.add_argument("--set", dest="overrides", action="append", default=[],
-                   metavar="KEY=VALUE", help="override a config key, e.g. task.a_max=3 "
-                   "(repeatable; `show` lists the keys)")
+                   metavar="KEY=VALUE", help="override a config key, e.g. task.a_max=3, or a "
+                   "weight's diagonal by channels, 'task.Q[px,py]=5' (repeatable; `show` lists "
+                   "the keys)")
     p.add_argument("--require", dest="requires", action="append", default=[],
                    metavar="NAME=FORMULA|NAME", help="judge every episode by an STL "
                    "requirement, e.g. 'near=always[4,5.1] (dist <= 1)', or a shipped one: "

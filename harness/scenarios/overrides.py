@@ -10,6 +10,7 @@ import typing
 from typing import Any
 
 from controllers.mpc import MPCConfig
+from harness.scenarios.channels import split_selector, with_diagonal
 from harness.scenarios.configs import Scenario
 from harness.scenarios.robot_checks import POINT_MASS_SIM
 
@@ -80,10 +81,13 @@ def with_overrides(scenario: Scenario, assignments: list[str]) -> Scenario:
         key = key.strip()
         if not sep or not key:
             raise ValueError(f"--set expects KEY=VALUE, got {assignment!r}")
+        key, selected = split_selector(key)  # task.Q[px,py]: diagonal entries by channel
         keys = settable_keys(scenario)
         if key not in keys:
             robot = "" if scenario.robot == "point-mass" else f" for robot {scenario.robot}"
             raise ValueError(f"unknown key {key!r}{robot}; settable: {', '.join(keys)}")
+        if selected is not None:
+            text = with_diagonal(scenario, key, selected, text, assignment)
         head, _, leaf = key.rpartition(".")
         try:
             if head:

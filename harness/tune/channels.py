@@ -22,28 +22,9 @@ from typing import Any
 import numpy as np
 
 from harness.errors import ParameterError
+from harness.scenarios.channels import WEIGHTS, channel_indices, parse_channels
 
-# The weight keys a selector may follow, and which of the robot's channels index them.
-WEIGHTS = {"task.Q": "states", "task.Q_terminal": "states", "task.R": "controls"}
-
-
-def parse_channels(text: str, inner: str) -> tuple[str, ...]:
-    """`px, py` (inside the brackets after the key) as names; the names are checked against a
-    robot by resolve.
-
-    Raises:
-      ParameterError: an empty name, or one given twice in the brackets.
-    """
-    names = tuple(n.strip() for n in inner.split(","))
-    if not all(names):
-        raise ParameterError(f"`param` {text!r}: empty channel name in [{inner}]; expected "
-                             f"KEY[NAME,NAME,...]=KIND[...]")
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise ParameterError(f"`param` {text!r}: channel {twice[0]!r} named twice in "
-                             f"[{inner}]; name it once")
-    return names
-
+__all__ = ["WEIGHTS", "combine", "indices_of", "parse_channels", "resolve"]
 
 def resolve(params: Sequence, scenario: Any) -> dict[str, tuple[tuple[float, ...], ...]]:
     """Check the channel parameters against `scenario` and its robot; return each selected
@@ -75,11 +56,8 @@ def resolve(params: Sequence, scenario: Any) -> dict[str, tuple[tuple[float, ...
             raise ParameterError(f"`param` {param.text!r}: a diagonal entry is a number; give "
                                  f"its channels float[...], log[...] or int[...]")
         channels = [c.name for c in getattr(robot, WEIGHTS[param.key])]
+        channel_indices(robot.name, param.key, param.channels, f"`param` {param.text!r}")
         for name in param.channels:
-            if name not in channels:
-                raise ParameterError(f"`param` {param.text!r}: robot {robot.name} has no "
-                                     f"{WEIGHTS[param.key][:-1]} {name!r}; its "
-                                     f"{WEIGHTS[param.key]}: {', '.join(channels)}")
             if (param.key, name) in named:
                 raise ParameterError(f"`param` {param.key} channel {name!r} named by "
                                      f"{named[param.key, name]!r} and {param.text!r}; name "
@@ -92,10 +70,7 @@ def resolve(params: Sequence, scenario: Any) -> dict[str, tuple[tuple[float, ...
 
 def indices_of(param: Any, scenario: Any) -> tuple[int, ...]:
     """The diagonal indices of `param`'s channels in its key's matrix (resolve checked them)."""
-    from harness import robots
-
-    channels = [c.name for c in getattr(robots.get(scenario.robot), WEIGHTS[param.key])]
-    return tuple(channels.index(name) for name in param.channels)
+    return channel_indices(scenario.robot, param.key, param.channels, f"`param` {param.text!r}")
 
 
 def _diagonal_start(param: Any, scenario: Any, size: int) -> tuple[tuple[float, ...], ...]:

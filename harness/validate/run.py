@@ -79,8 +79,9 @@ def plan(suite: Suite, controller: str, overrides: Sequence[str] = ()
         except ValueError as error:  # an override this check's robot does not take, say
             robot = robot_of(check).name
             said = str(error).replace(f" for robot {robot}", "")  # said once, in front
-            raise ValueError(f"check {check.name!r} (scenario {check.scenario}, robot "
-                             f"{robot}): {said}") from None
+            lead, _, said = said.partition(": ") if said.startswith("--set ") else ("", "", said)
+            raise ValueError(f"{lead + ': ' if lead else ''}check {check.name!r} (scenario "
+                             f"{check.scenario}, robot {robot}): {said}") from None
         for configuration in configs:
             needs = wanted.setdefault(configuration.config_hash, {})
             if check.requirement is not None:

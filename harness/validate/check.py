@@ -110,13 +110,13 @@ def resolved(label: str, check: Check) -> list[Configuration]:
     """
     out = []
     try:
-        for controller in controllers_of(check, _robot_of(check).default_controller):
+        for controller in controllers_of(check, robot_of(check).default_controller):
             out.append(configuration_of(check, controller))
             check_budgets([out[-1]])  # fits, as run requires
             if controller not in robots.builtin_controllers():
-                from harness.experiment import load_factory
+                from harness.experiment import probe_factory
 
-                load_factory(controller)  # a module that cannot be imported: bad input
+                probe_factory(controller)  # no module, or no controller made: now
     except ValueError as error:
         raise SuiteError(f"{label}: {error}") from None
     return out
@@ -138,7 +138,7 @@ def _short(value) -> str:
     return text if len(text) <= 40 else f"{text[:20]}...({len(text)} characters)"
 
 
-def _robot_of(check: Check) -> robots.Robot:
+def robot_of(check: Check) -> robots.Robot:
     return robots.get(scenarios.get(check.scenario).robot)
 
 

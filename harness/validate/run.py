@@ -25,7 +25,13 @@ from harness.parallel import (
 from harness.scenarios import Configuration
 from harness.seeds import seed_range
 from harness.sequential import INCONCLUSIVE, PASS
-from harness.validate.check import UNDER_TEST, Check, configuration_of, controllers_of
+from harness.validate.check import (
+    UNDER_TEST,
+    Check,
+    configuration_of,
+    controllers_of,
+    robot_of,
+)
 from harness.validate.report import Report
 from harness.validate.suite import Suite, under_test_of
 from harness.validate.verdicts import judge, nonconforming_seeds
@@ -68,7 +74,14 @@ def plan(suite: Suite, controller: str, overrides: Sequence[str] = ()
     base = []
     wanted: dict[str, dict[str, str]] = {}
     for check in suite.checks:
-        configs = configs_of(check, [() for _ in controllers_of(check, controller)])
+        try:
+            configs = configs_of(check, [() for _ in controllers_of(check, controller)])
+        except ValueError as error:  # an override this check's robot does not take, say
+            robot = robot_of(check).name
+            said = str(error).replace(f" for robot {robot}", "")  # said once, in front
+            lead, _, said = said.partition(": ") if said.startswith("--set ") else ("", "", said)
+            raise ValueError(f"{lead + ': ' if lead else ''}check {check.name!r} (scenario "
+                             f"{check.scenario}, robot {robot}): {said}") from None
         for configuration in configs:
             needs = wanted.setdefault(configuration.config_hash, {})
             if check.requirement is not None:
@@ -149,10 +162,13 @@ def validate(suite: Suite, *,
       ValueError: a controller or an override that does not resolve in some check, or a
         controller of this process only with `workers`, `dask` or an executor's workers.
     """
-    from harness.experiment import is_local
+    from harness import robots
+    from harness.experiment import is_local, probe_factory
 
     spec = controller_spec(under_test_of(suite) if controller is None else controller)
     planned = plan(suite, spec, tuple(overrides))
+    if spec not in robots.builtin_controllers():
+        probe_factory(spec)  # a factory making no controller: refused before any episode
     with contextlib.ExitStack() as stack:
         if executor is None:
             if is_local(spec):

@@ -30,11 +30,23 @@ seeds = 2
 
 
 def harness(tmp_path, *argv):
+    """The command as a process: its own descriptors 1 and 2, as a shell's pipe gives them."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), str(ROOT / "tests")])}
     result = subprocess.run([sys.executable, "-m", "harness", *argv], capture_output=True,
                             text=True, cwd=tmp_path, env=env, timeout=600)
     assert not (tmp_path / "-").exists(), "a file named - was written"
     return result
+
+
+def in_process(tmp_path, monkeypatch, capfd, *argv):
+    """The command in this process, descriptors 1 and 2 captured (capfd: the document goes to
+    descriptor 1, what is printed to sys.stderr): the same streams as a process of its own
+    (each of which costs ~3 s of imports), which `run` above is."""
+    monkeypatch.chdir(tmp_path)
+    code = main(list(argv))
+    captured = capfd.readouterr()
+    assert not (tmp_path / "-").exists(), "a file named - was written"
+    return subprocess.CompletedProcess(argv, code, captured.out, captured.err)
 
 
 def test_run_json_dash_is_the_json_on_stdout_and_the_summary_on_stderr(tmp_path):
@@ -46,11 +58,11 @@ def test_run_json_dash_is_the_json_on_stdout_and_the_summary_on_stderr(tmp_path)
     assert "final position error" in result.stderr
 
 
-def test_validate_json_dash_and_junit_dash(tmp_path):
+def test_validate_json_dash_and_junit_dash(tmp_path, monkeypatch, capfd):
     (tmp_path / "s.toml").write_text(SUITE)
     for flag in ("--json", "--junit"):
-        result = harness(tmp_path, "validate", "s.toml", "--fixed", "--workers", "1",
-                         "--quiet", flag, "-")
+        result = in_process(tmp_path, monkeypatch, capfd, "validate", "s.toml", "--fixed",
+                            "--workers", "1", "--quiet", flag, "-")
         assert result.returncode == 0, result.stderr
         if flag == "--json":
             assert json.loads(result.stdout)["counts"]["PASS"] == 1
@@ -59,18 +71,20 @@ def test_validate_json_dash_and_junit_dash(tmp_path):
         assert "the plan reaches the goal" in result.stderr  # the table, on stderr
 
 
-def test_campaign_json_dash(tmp_path):
-    result = harness(tmp_path, "campaign", "lqr-nominal", "--sim", "analytic", "--seeds", "2",
-                     "--workers", "1", "--no-record", "--quiet", "--out", "c", "--json", "-")
+def test_campaign_json_dash(tmp_path, monkeypatch, capfd):
+    result = in_process(tmp_path, monkeypatch, capfd, "campaign", "lqr-nominal", "--sim",
+                        "analytic", "--seeds", "2", "--workers", "1", "--no-record", "--quiet",
+                        "--out", "c", "--json", "-")
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["configs"]
     assert "lqr-nominal" in result.stderr
 
 
-def test_estimate_json_dash(tmp_path):
-    result = harness(tmp_path, "estimate", "lqr-wind", "--sim", "analytic", "--fails",
-                     "final_position_error > 100", "--method", "mc", "--budget", "20",
-                     "--workers", "1", "--quiet", "--out", "e", "--json", "-")
+def test_estimate_json_dash(tmp_path, monkeypatch, capfd):
+    result = in_process(tmp_path, monkeypatch, capfd, "estimate", "lqr-wind", "--sim",
+                        "analytic", "--fails", "final_position_error > 100", "--method", "mc",
+                        "--budget", "20", "--workers", "1", "--quiet", "--out", "e", "--json",
+                        "-")
     assert result.returncode == 0, result.stderr
     assert json.loads(result.stdout)["episodes"] == 20
     assert "estimate lqr-wind" in result.stderr

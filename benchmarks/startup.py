@@ -1,6 +1,7 @@
 """How soon the CLI answers: whole `python -m harness` processes, several runs each.
 
     .venv/bin/python benchmarks/startup.py [--runs 7] [--against DIR] [--phases]
+        [--scenario mpc-wind] [--only-phases]
 
 1. list, show mpc-wind, --help and check-model --help (target <= 0.3 s each, the whole
    process).
@@ -16,7 +17,9 @@
 4. --phases: --runs campaigns timed from inside, seconds since the process started: the fork
    server started, the CLI imported, the campaign's code imported, the set-up checked, the
    fork server ready (the first chunk handed to a worker), the first episode started and done,
-   the outputs written.
+   the outputs written. --only-phases: these alone (not 1 and 2).
+
+--scenario NAME: 2 and 4 campaign another scenario (ff-nominal: the free-flyer's MPC).
 
 Median and spread (min-max) over --runs runs of each. --against DIR runs the same on another
 checkout with this venv (e.g. `git archive <commit> | tar -x -C DIR`: `python -m harness`
@@ -223,13 +226,22 @@ def main() -> None:
                         help="also an N-episode campaign from the CLI against the floor")
     parser.add_argument("--phases", action="store_true",
                         help="also --runs campaigns per checkout timed from inside")
+    parser.add_argument("--only-phases", action="store_true",
+                        help="--phases, and not the quick commands nor the whole campaigns")
+    parser.add_argument("--scenario", default=CAMPAIGN[1],
+                        help=f"the campaign's scenario (default {CAMPAIGN[1]})")
     args = parser.parse_args()
+    CAMPAIGN[1] = args.scenario
     trees = {"this": ROOT} | ({"against": args.against.resolve()} if args.against else {})
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} "
           f"({os.cpu_count()} cores)")
     for tree in trees.values():  # warm: numba's cache and the page cache
         run(tree, QUICK["list"])
         campaign(tree)
+    if args.only_phases:
+        print_phases(trees, args.runs)
+        print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+        return
     quick = {(t, c): [] for t in trees for c in QUICK}
     for _ in range(args.runs):
         for case, argv in QUICK.items():

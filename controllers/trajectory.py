@@ -3,8 +3,11 @@ open-loop execution as a controller."""
 
 from __future__ import annotations
 
+import json
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -96,6 +99,56 @@ def plan_trajectory(task: Task) -> Plan:
     return Plan(states=_frozen(X.value), controls=_frozen(U.value),
                 objective=float(problem.value), status=problem.status,
                 solve_time=solve_time, dt=task.dt)
+
+
+# Plans (or why there is none) already solved in this process, by what they are a function
+# of: a campaign's process checks every configuration's plan before it runs and hands these to
+# its pool's workers (harness.parallel), which then neither solve them again nor import CVXPY.
+_KNOWN: dict[str, object] = {}
+_KNOWN_SIZE = 64  # a sweep's worth; the oldest go first
+
+
+def planned(task: Task) -> Plan:
+    """plan_trajectory(task), solved once per task in a process. Raises as it does."""
+    fields = task.to_dict()
+    del fields["wind_covariance"]  # all of the task but its wind
+    return remembered(("point-mass", fields), lambda: plan_trajectory(task))
+
+
+def remembered(key: object, solve: Callable[[], object]) -> Any:
+    """solve(), once per `key` (JSON-ready: the value the plan is a pure function of) in a
+    process, or as remember_plans handed it over; a plan is never changed by its users. A
+    TrajectoryError is remembered too, and raised again."""
+    text = json.dumps(key, sort_keys=True)
+    if text not in _KNOWN:
+        try:
+            found = solve()
+        except TrajectoryError as error:
+            found = _Failed(error.status, str(error))
+        while len(_KNOWN) >= _KNOWN_SIZE:
+            _KNOWN.pop(next(iter(_KNOWN)))
+        _KNOWN[text] = found
+    known = _KNOWN[text]
+    if isinstance(known, _Failed):
+        raise TrajectoryError(known.status, known.message)
+    return known
+
+
+@dataclass(frozen=True)
+class _Failed:
+    status: str
+    message: str
+
+
+def known_plans() -> dict[str, object]:
+    """What remembered() holds in this process (for remember_plans in another)."""
+    return dict(_KNOWN)
+
+
+def remember_plans(plans: dict[str, object]) -> None:
+    """Take another process's known_plans() as solved here."""
+    for key, plan in plans.items():
+        _KNOWN.setdefault(key, plan)
 
 
 # Relative margin within which a_max counts as at the least peak control (Clarabel's accuracy).

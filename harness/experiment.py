@@ -10,7 +10,7 @@ import numpy as np
 
 from controllers.base import Controller
 from controllers.mpc import MPC, MPCConfig
-from controllers.trajectory import OpenLoop, Plan, TrajectoryError, plan_trajectory
+from controllers.trajectory import OpenLoop, Plan, TrajectoryError, planned, remembered
 from controllers.tvlqr import TVLQR
 from harness import robot_runs, robots
 from harness.disturbance import seed_normals
@@ -302,8 +302,8 @@ def prepare(scenario: Scenario) -> Setup:
     departures = model_departures(scenario, plant)
     plan, plan_error = None, None
     try:
-        plan = (plan_trajectory(scenario.task) if scenario.robot == robots.DEFAULT
-                else robot_runs.plan(scenario))
+        plan = (planned(scenario.task) if scenario.robot == robots.DEFAULT else remembered(
+            (scenario.robot, scenario.task.to_dict()), lambda: robot_runs.plan(scenario)))
     except TrajectoryError as error:
         if scenario.controller in NEEDS_PLAN:
             raise

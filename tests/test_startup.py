@@ -73,7 +73,7 @@ def test_the_probe_sees_a_heavy_import():
     """The check is not blind: what a command's module loads shows in the same probe."""
     steps = probe(PROBE.format(heavy=HEAVY, argvs=[["list"]], refused=[]).replace(
         "import harness.cli as cli", "import harness.cli as cli, harness.commands.run"))
-    assert {"cvxpy", "numba", "rerun"} <= set(steps["import harness.cli"])
+    assert {"numba", "rerun"} <= set(steps["import harness.cli"])  # CVXPY: at its first plan
 
 
 @pytest.mark.parametrize("argv", [["--help"], ["campaign", "--help"],

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import time
 
-import cvxpy as cp
 import numpy as np
 
 from controllers.base import Prediction, SolveInfo, SolveStatus
@@ -58,6 +57,8 @@ class LTVProblem:
     """The horizon's convex program, built once; `solve` sets the Parameters and solves."""
 
     def __init__(self, task: FreeFlyerTask, config: FreeFlyerMPCConfig):
+        import cvxpy as cp  # local: the "clarabel" backend (ClarabelLTV) does without it
+
         N, n, m = config.horizon, STATE_DIM, CONTROL_DIM
         self.A = [cp.Parameter((n, n), name=f"A{k}") for k in range(N)]
         self.B = [cp.Parameter((n, m), name=f"B{k}") for k in range(N)]
@@ -86,6 +87,8 @@ class LTVProblem:
         self.problem.get_problem_data(cp.CLARABEL)
 
     def solve(self, x0, reference, A, B, c) -> tuple[bool, str]:
+        import cvxpy as cp  # imported by __init__ already: a lookup
+
         for k, (A_k, B_k) in enumerate(zip(A, B, strict=True)):
             self.A[k].value, self.B[k].value = A_k, B_k
         self.c.value, self.x0.value, self.reference.value = c, x0, reference

@@ -34,7 +34,6 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
-import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
@@ -122,6 +121,8 @@ def _penalised(config, task, X, U, dt, substeps):
 
 def _subproblem(config, task, X_bar, U_bar, radius, dt, substeps):
     """Solve the convex subproblem; returns (X, U, predicted penalised cost)."""
+    import cvxpy as cp  # local: a worker handed the plan (ManoeuvrePlan) never imports CVXPY
+
     K, n, m = config.intervals, STATE_DIM, CONTROL_DIM
     _, A, B = dynamics.step_jacobians(X_bar[:-1], U_bar, dt, task.robot, substeps=substeps)
     c = (dynamics.step(X_bar[:-1], U_bar, dt, task.robot, substeps=substeps)

@@ -9,7 +9,6 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import clarabel
-import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
@@ -162,6 +161,8 @@ class CvxpySolver:
     ignores warm starts."""
 
     def __init__(self, task: Task, config: MPCConfig, problem: CondensedProblem):
+        import cvxpy as cp  # local: ~0.5 s to import, and only this non-default backend needs it
+
         self.problem = problem
         A, B = task.discrete_model()
         N, mu = config.horizon, config.discount
@@ -187,6 +188,8 @@ class CvxpySolver:
 
     def solve(self, x0: np.ndarray, goal: np.ndarray, *, warm: WarmStart | None = None,
               offset: tuple[np.ndarray, np.ndarray] | None = None) -> Solution:
+        import cvxpy as cp  # imported by __init__ already: a lookup
+
         self.x0.value, self.goal.value = x0, goal
         self.disturbance.value, self.steady_control.value = (
             (np.zeros(2), np.zeros(2)) if offset is None else offset)

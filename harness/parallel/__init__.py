@@ -4,7 +4,8 @@ and tune all run on these executors and workers.
   executors  CampaignExecutor (a process pool or Dask behind one concurrent.futures
              interface, or this process: inline_executor), open_executor, check_workers, the
              fork server and what it preloads
-  workers    the pool's initializer: SIGINT left to the parent, killed with it
+  workers    the pool's initializer: SIGINT left to the parent, killed with it, handed the
+             plans the parent solved (a worker then needs no CVXPY for them)
   preload    what the fork server imports once, so every worker forks with it
   setups     a worker's cached Setup per configuration, and its one BLAS thread
 """

@@ -206,9 +206,13 @@ def open_executor(*, workers: int | None = None, dask: str | None = None,
         context = preloaded_context()
 
         def pool() -> cf.Executor:
+            # The plans this process has solved (a campaign checks every configuration's
+            # before it runs) go to each worker as it starts.
+            from controllers.trajectory import known_plans
+
             return cf.ProcessPoolExecutor(max_workers=count, mp_context=context,
                                           initializer=worker_started,
-                                          initargs=(os.getpid(),))
+                                          initargs=(os.getpid(), known_plans()))
 
         executor = CampaignExecutor(pool(), count, f"{count} worker process"
                                     f"{'es' if count > 1 else ''}", restart=pool)

@@ -1,4 +1,5 @@
-"""What every pool worker does first: leave Ctrl-C to the campaign, and die with it.
+"""What every pool worker does first: leave Ctrl-C to the campaign, die with it, and take the
+plans the campaign has solved.
 
 Pool workers are children of the fork server, not of the campaign, so the kernel's
 parent-death signal alone (PR_SET_PDEATHSIG, set here too: it covers the fork server's death)
@@ -22,13 +23,19 @@ PR_SET_PDEATHSIG = 1
 WATCH_SECONDS = 0.5
 
 
-def worker_started(campaign_pid: int) -> None:
-    """The pool's initializer (runs in the worker before any chunk)."""
+def worker_started(campaign_pid: int, plans: dict | None = None) -> None:
+    """The pool's initializer (runs in the worker before any chunk). `plans`: the trajectory
+    plans the campaign's process has solved (controllers.trajectory.known_plans), so that the
+    worker neither solves them again nor imports CVXPY to (~0.5 s before its first episode)."""
     # A Ctrl-C in a terminal reaches the whole process group: the campaign decides what it
     # stops (it flushes the finished rows, then kills the workers).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _parent_death_signal()
     watch(campaign_pid)
+    if plans:
+        from controllers.trajectory import remember_plans
+
+        remember_plans(plans)
 
 
 def _parent_death_signal() -> None:

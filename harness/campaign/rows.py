@@ -9,16 +9,23 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from harness import robots
 from harness.campaign.version import current, version_text
 from harness.errors import one_line
-from harness.experiment import Setup, run_seed
 from harness.metrics import flatten_metrics, report
-from harness.parallel.setups import count_episodes, episodes_on, limit_blas, setup_for
 from harness.scenarios import Configuration
+
+if TYPE_CHECKING:
+    from harness.experiment import Setup
+
+# The episode's code (harness.experiment and harness.parallel.setups: the controllers, with
+# Clarabel and SciPy's linear algebra) is imported where a row is computed, in the worker,
+# whose fork server has loaded it: the names here (the columns, error_row) cost the processes
+# that only read or check rows (`validate` refusing a suite) none of it.
 
 SUCCESS_RADIUS = robots.POINT_MASS.arrives_radius  # m (0.5): the report's "close to the goal"
 # Columns that name a row rather than measure it; metrics that share a name get a "run_" prefix.
@@ -52,6 +59,8 @@ def run_chunk(configuration: Configuration, seeds: Sequence[int],
       flattened numeric metrics of the run JSON, and the control-rate arrays `path_x`, `path_y`
       ((n + 1,) positions at each controller call and the end) and `step_solve_ms` ((m,)).
     """
+    from harness.parallel.setups import count_episodes, episodes_on, limit_blas, setup_for
+
     limit_blas()
     try:
         setup = setup_for(configuration)
@@ -93,6 +102,8 @@ def _same(a, b) -> bool:
 
 def episode_row(configuration: Configuration, setup: Setup, seed: int) -> dict:
     """One episode as a row (see run_chunk)."""
+    from harness.experiment import run_seed
+
     started = time.perf_counter()
     try:
         run = run_seed(setup, seed)

@@ -24,31 +24,31 @@ From Python (a tuner, a notebook, a test):
     report.least_margin, [(v.status, v.margin) for v in report.verdicts]
 """
 
+import importlib
+
 from harness.errors import SuiteError
-from harness.validate.check import (
-    COMPARATORS,
-    DEFAULT_CONTROLLER,
-    METRICS,
-    STATISTICS,
-    UNDER_TEST,
-    Check,
-    configuration_of,
-    controllers_of,
-)
-from harness.validate.report import Report, json_report, junit_xml, table_text
-from harness.validate.run import controller_spec, validate
-from harness.validate.suite import DEFAULT_SUITE, SUITES_DIR, Suite, load_suite, under_test_of
-from harness.validate.verdicts import (
-    FAIL,
-    INCONCLUSIVE,
-    PASS,
-    WORST,
-    Status,
-    Verdict,
-    judge,
-    judge_interval,
-    seeds_to_decide,
-)
+
+# Each name loads its module on first use (PEP 562), as harness.campaign's do: `validate
+# nope.toml` refuses before the verdicts' SciPy and pyarrow or the run's episode code load.
+_LAZY = {
+    **dict.fromkeys(("COMPARATORS", "DEFAULT_CONTROLLER", "METRICS", "STATISTICS",
+                     "UNDER_TEST", "Check", "configuration_of", "controllers_of"), "check"),
+    **dict.fromkeys(("Report", "json_report", "junit_xml", "table_text"), "report"),
+    **dict.fromkeys(("controller_spec", "validate"), "run"),
+    **dict.fromkeys(("DEFAULT_SUITE", "SUITES_DIR", "Suite", "load_suite", "under_test_of"),
+                    "suite"),
+    **dict.fromkeys(("FAIL", "INCONCLUSIVE", "PASS", "WORST", "Status", "Verdict", "judge",
+                     "judge_interval", "seeds_to_decide"), "verdicts"),
+}
+
+
+def __getattr__(name: str):
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_LAZY[name]}"), name)
+    globals()[name] = value  # once: later lookups are plain attributes
+    return value
+
 
 __all__ = [
     "COMPARATORS", "DEFAULT_CONTROLLER", "DEFAULT_SUITE", "FAIL", "INCONCLUSIVE", "METRICS",

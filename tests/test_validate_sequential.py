@@ -186,10 +186,13 @@ def test_fixed_runs_every_check_on_its_seeds_as_before(tmp_path):
 
 
 def test_a_mean_without_bounds_is_judged_fixed_n_and_with_bounds_sequentially(tmp_path):
-    base = MEDIAN_SUITE.format(threshold=2.0, seeds=30).replace('"median"', '"mean"')
+    """What is judged how does not depend on n: 10 seeds, one round (the fixed-n judge runs
+    exactly its seeds; the bounded mean's CS, 20 m wide against a ~1 m mean and a 2 m threshold,
+    decides nothing before its ceiling of 4 x 10 seeds, where 30 seeds ran 120 episodes)."""
+    base = MEDIAN_SUITE.format(threshold=2.0, seeds=10).replace('"median"', '"mean"')
     code, data = validate_json(tmp_path, base)
     (verdict,) = data["checks"]
-    assert verdict["episodes"] == 30 and "fixed-n (no bounds" in verdict["reason"]
+    assert verdict["episodes"] == 10 and "fixed-n (no bounds" in verdict["reason"]
     code, data = validate_json(tmp_path, base + "bounds = [0.0, 20.0]\n")
     (verdict,) = data["checks"]
     assert verdict["interval"] == "CS" and verdict["stopped"] in ("decided", "ceiling")

@@ -163,22 +163,26 @@ def test_the_free_flyers_kicks_are_named_in_the_roots_order():
     assert layout(silent).inert() == ["kicks Fy"]
 
 
+# The MPC holding its pose: task.duration=4 is the least its SCvx plan's 40 intervals allow, and
+# steps=20 flies the first 20 of them (20 x (3 kicks + 2 gust axes) = 100 search directions,
+# half of the whole duration's: the one gradient iteration of falsify costs half the episodes,
+# each half as long; 60 kick and 400 gust normals).
 FF = ["--set", "task.x_start=[0, 0, 1.5707963267948966, 0, 0, 0]", "--set", "task.duration=4",
-      "--set", "sim.timestep=0.01"]  # the MPC holding its pose for 40 intervals, 920 normals
+      "--set", "sim.timestep=0.01", "--set", "steps=20"]
 
 
 def test_falsify_the_free_flyer_and_replay_its_weather(capsys, tmp_path):
     """The MPC in kicks (Fx, Fy, torque) and force gusts: a failure found by finite
     differences, its weather file replayed by `run` to the same margin, bit for bit."""
     code, out, _ = run(capsys, "falsify", "ff-wind", *FF, "--fails",
-                       "final_position_error > 0.001", "--budget", "210", "--workers", "2",
+                       "final_position_error > 0.0005", "--budget", "110", "--workers", "2",
                        "--out", "found", "--json", "found.json", "--quiet")
     assert code == 1, out
     data = json.loads((tmp_path / "found.json").read_text())
     assert data["found"] and data["gradient"] == "fd" and data["model_passes"] == 0
-    assert data["episodes"] <= 210 and "200 directions" in data["method"]
+    assert data["episodes"] <= 110 and "100 directions" in data["method"]
     value = data["metric"]["final_position_error"]
-    assert value > 0.001
+    assert value > 0.0005
     assert (tmp_path / "found" / "weather.npz").is_file()
     assert (tmp_path / "found" / "failure.rrd").is_file()
     meta = json.loads(str(np.load(tmp_path / "found" / "weather.npz")["meta"]))

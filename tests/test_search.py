@@ -37,8 +37,8 @@ def executor():
         yield pool
 
 
-def evaluator(executor, fails, *, budget, sim="analytic", name="lqr-wind"):
-    (config,) = configurations([name], sim=sim)
+def evaluator(executor, fails, *, budget, sim="analytic", name="lqr-wind", overrides=()):
+    (config,) = configurations([name], sim=sim, overrides=list(overrides))
     return Evaluator(config, parse_fails(fails), executor, budget=budget)
 
 
@@ -57,8 +57,11 @@ def test_falsify_finds_the_open_loop_design_point(executor):
 def test_falsify_on_mujoco_meets_the_pushed_kicks_formula(executor):
     """The physics variant: beta = R / sigma_mujoco, 1.5 % below the ideal model's beta; the
     2 % tolerance of the ideal case would not tell them apart, so 0.5 % here (the bisection
-    lands within 1e-4, the iteration on a map linear to RK4's 1e-13)."""
-    found = falsify(evaluator(executor, "final_position_error > 30", budget=300, sim="mujoco"))
+    lands within 1e-4, the iteration on a map linear to RK4's 1e-13). Ten physics steps an
+    interval, not the scenario's 100: RK4 integrates the held push on the double integrator
+    exactly at any step (beta measured alike to 1e-10 at both), for a tenth of the steps."""
+    found = falsify(evaluator(executor, "final_position_error > 30", budget=300, sim="mujoco",
+                              overrides=["sim.timestep=0.01"]))
     assert found.found
     assert found.beta == pytest.approx(30 / SIGMA_MUJOCO, rel=0.005)
     assert abs(found.beta - 30 / SIGMA_IDEAL) > 0.01 * found.beta

@@ -44,7 +44,7 @@ def complete(trials) -> list:
     return [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
 
 
-def test_a_study_killed_with_sigkill_resumes_without_losing_a_trial(tmp_path):
+def test_a_study_killed_with_sigkill_resumes_without_losing_a_trial(tmp_path, monkeypatch):
     out = tmp_path / "study"
     # The kill comes once the child has said two trials finished (its progress line is
     # printed by an Optuna callback, after the trial is stored): polling the storage instead
@@ -66,9 +66,14 @@ def test_a_study_killed_with_sigkill_resumes_without_losing_a_trial(tmp_path):
         child.wait()
     before = {t.number: (t.params, t.value) for t in complete(trials_in(out))}
     assert len(before) >= 2
-    done = subprocess.run(command(out, 5, seed=1, seeds=8), cwd=ROOT, capture_output=True,
-                          text=True, timeout=DEADLINE_S)
-    assert done.returncode == 0, done.stderr
+    # The same command again, in this process: what is resumed is the storage, which the kill
+    # above is about, not a process (and this one's pid differs from the killed one's, which
+    # the check of the pids below needs). Its figures are drawn by tune's tests elsewhere.
+    from harness.cli import main
+    from harness.commands import tune as tune_command
+
+    monkeypatch.setattr(tune_command, "write_figures", lambda *args, **kwargs: [])
+    assert main(command(out, 5, seed=1, seeds=8)[3:]) == 0
     after = trials_in(out)
     finished = complete(after)
     assert len(finished) == 5  # what was missing, and no more

@@ -168,10 +168,14 @@ def test_a_fault_the_path_check_misses_is_marked_by_run_and_compare(tmp_path, mo
 
 
 def test_a_fault_the_path_check_misses_is_marked_by_campaign_and_validate(tmp_path):
-    """Through `python -m harness`, the fault planted in the command and its workers."""
+    """Through `python -m harness`, the fault planted in the command and its workers. Five
+    control intervals an episode (steps=5): the lost control and wind put the residual past
+    1e6 x its bound from the first hold on (as in the departures' test below), so the whole
+    episode's 51 add nothing to what is marked."""
     planted = LOST_INPUTS + UNCHECKED
     campaign = harness_with(tmp_path, planted, "campaign", "mpc-wind", "--seeds", "2",
-                            "--workers", "1", "--out", "camp", "--html", "page")
+                            "--workers", "1", "--set", "steps=5", "--out", "camp",
+                            "--html", "page")
     assert "NOT CONFORMING: mpc-wind: 2 of 2 episodes" in campaign.stdout, campaign.stdout
     assert campaign.returncode == 1 and "not its planning model" in campaign.stderr
     summary = json.loads((tmp_path / "camp" / "summary.json").read_text())
@@ -194,6 +198,7 @@ def test_a_fault_the_path_check_misses_is_marked_by_campaign_and_validate(tmp_pa
         comparator = "<="
         threshold = 2.001
         seeds = 2
+        overrides = ["steps=5"]
     """))
     validate = harness_with(tmp_path, planted, "validate", "suite.toml", "--workers", "1",
                             "--json", "broken.json")

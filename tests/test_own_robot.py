@@ -181,8 +181,10 @@ def test_campaign_and_validate_from_the_command_line(tmp_path):
     """As a user runs them: in fresh processes, whose pool workers find the robot through the
     same entry point (each episode is built there from the scenario's name)."""
     where = _install(tmp_path)
+    # One seed of each: two episodes, each built in a worker from its scenario's name, are
+    # what the entry point must reach (the suite's seeds below run in the workers too).
     campaign = _subprocess(where, "campaign", "thrusterbot-wind", "thrusterbot-nominal",
-                           "--seeds", "3", "--out", "out", "--no-record", "--quiet")
+                           "--seeds", "1", "--out", "out", "--no-record", "--quiet")
     assert campaign.returncode == 0, campaign.stderr
     assert "thrusterbot-wind" in campaign.stdout and "median fuel" in campaign.stdout
     summary = json.loads((where / "out" / "summary.json").read_text())

@@ -110,6 +110,11 @@ def _cmd_estimate(args) -> int:
 
 
 def _cmd_validate(args) -> int:
+    from harness.validate.suite import load_suite
+
+    # Read before the fork server starts and the command's code is imported (pyarrow, SciPy's
+    # stats: ~2 s), so a missing or malformed suite is answered at once; read again there (ms).
+    load_suite(args.suite)
     _pool_early(args)
     from harness.commands.validate import command as validate_command
 

@@ -42,9 +42,11 @@ for argv in {refused!r}:
     steps["refuse " + " ".join(argv)] = loaded()
 print(json.dumps(steps))
 """
-# A misspelt scenario or key is refused before the command imports the episode's code.
+# A misspelt scenario or key, or a suite that is not there, is refused before the command
+# imports the episode's code.
 REFUSED = (["run", "nope"], ["run", "mpc-wind", "--set", "nope=1"], ["compare", "mpc-wind", "nope"],
-           ["check-model", "--scenario", "nope"], ["check-model", "--set", "task.nope=1"])
+           ["check-model", "--scenario", "nope"], ["check-model", "--set", "task.nope=1"],
+           ["validate", "nope.toml"])
 
 # One command line per subcommand, as parsing it reaches every option's type and default.
 ARGVS = (["list"], ["show", "mpc-wind"], ["run", "mpc-wind", "--seed", "3"],

@@ -23,8 +23,10 @@ One idea a module, each importing only those above it:
   progress   Progress, on stderr
   chunks     how a configuration's seeds are cut into chunks, and which re-run a seed on a
              fresh controller
+  size       what a campaign may ask for (MAX_EPISODES, check_size, check_budgets), without
+             pyarrow: a suite or a command line is checked before Parquet is imported
   schedule   run_campaign (and run_campaigns: several at once on one executor): chunks to
-             the executor, size checks, a dead worker's retry, CampaignResult
+             the executor, a dead worker's retry, CampaignResult
   recording  campaign.rrd (imports rerun; not imported here, so a campaign needs no viewer)
 
 The command, `python -m harness campaign`, is harness.commands.campaign.
@@ -46,8 +48,9 @@ _LAZY = {
     **dict.fromkeys(("ARRAYS", "DIVERGED_COLUMNS", "IDENTITY", "PATH", "REPLAYED",
                      "SUCCESS_RADIUS", "episode_row", "error_row", "is_timing",
                      "run_chunk"), "rows"),
-    **dict.fromkeys(("MAX_EPISODES", "CampaignResult", "Interrupted", "Job", "check_budgets",
-                     "check_size", "run_campaign", "run_campaigns"), "schedule"),
+    **dict.fromkeys(("CampaignResult", "Interrupted", "Job", "run_campaign", "run_campaigns"),
+                    "schedule"),
+    **dict.fromkeys(("MAX_EPISODES", "check_budgets", "check_size"), "size"),
 }
 
 

@@ -23,7 +23,8 @@ from harness.campaign.dataset import (
 )
 from harness.campaign.directory import default_directory
 from harness.campaign.progress import Progress
-from harness.campaign.schedule import CampaignResult, check_budgets, check_size, run_campaign
+from harness.campaign.schedule import CampaignResult, run_campaign
+from harness.campaign.size import check_budgets, check_size
 from harness.commands.preamble import check_executor_options, refuse_inside
 from harness.errors import PROG, ParameterError, flags_named
 from harness.experiment import prepare

@@ -10,7 +10,7 @@ import numpy as np
 
 from controllers.base import Controller
 from controllers.mpc import MPC, MPCConfig
-from controllers.trajectory import OpenLoop, Plan, TrajectoryError, planned, remembered
+from controllers.trajectory import OpenLoop, Plan, TrajectoryError
 from controllers.tvlqr import TVLQR
 from harness import robot_runs, robots
 from harness.disturbance import seed_normals
@@ -312,8 +312,7 @@ def prepare(scenario: Scenario) -> Setup:
     departures = model_departures(scenario, plant)
     plan, plan_error = None, None
     try:
-        plan = (planned(scenario.task) if scenario.robot == robots.DEFAULT else remembered(
-            (scenario.robot, scenario.task.to_dict()), lambda: robot_runs.plan(scenario)))
+        plan = robot_runs.plan(scenario)
     except TrajectoryError as error:
         if scenario.controller in NEEDS_PLAN:
             raise

@@ -1,11 +1,11 @@
 """What one episode of a robot other than the point mass builds (harness.experiment calls
-these where the point mass has its own): its plant from its definition, its plan, its
-controllers, and why its physics departs from its planning model, each from the robot's
-definition (harness.robots), so that a robot of another package runs as the free-flyer does."""
+these where the point mass has its own): its plant from its definition, its plan (plan()
+serves the point mass too: one cache of plans a process), its controllers, and why its physics
+departs from its planning model, each from the robot's definition (harness.robots), so that a
+robot of another package runs as the free-flyer does."""
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 
 from harness import robots
@@ -22,29 +22,27 @@ def build_plant(scenario: Scenario):
 
 
 def plan(scenario: Scenario):
-    """The robot's nominal plan of the scenario's task (Robot.planner: the free-flyer's SCvx
-    manoeuvre, ~1 s), what its open loop flies and its MPC tracks and every view's reference;
-    None for a robot without a planner. A pure function of the task, so it is planned once per
-    task in a process (a campaign's configurations and a compare's scenarios share it); the
-    plan is never changed by its users.
+    """The scenario's nominal plan: the point mass's trajectory program
+    (controllers.trajectory.planned), or the robot's planner (Robot.planner: the free-flyer's
+    SCvx manoeuvre, ~1 s); what its open loop flies and its MPC tracks and every view's
+    reference; None for a robot without a planner. A pure function of the task, so it is
+    planned once per task in a process (controllers.trajectory.remembered: a campaign's
+    configurations and a compare's scenarios share it, and a pool's workers are handed what
+    the campaign's process solved); the plan is never changed by its users.
 
     Raises:
       TrajectoryError: the task has no plan (the planner's message).
       ValueError: the task does not fit the planner (its message names the key).
     """
+    from controllers.trajectory import planned, remembered
+
+    if scenario.robot == robots.DEFAULT:
+        return planned(scenario.task)
     planner = robots.get(scenario.robot).planner
     if planner is None:
         return None
-    key = (scenario.robot, json.dumps(scenario.task.to_dict(), sort_keys=True))  # its value
-    if key not in _PLANS:
-        found = planner(scenario.task)
-        if len(_PLANS) >= 8:  # a sweep over tasks keeps the latest few
-            _PLANS.pop(next(iter(_PLANS)))
-        _PLANS[key] = found
-    return _PLANS[key]
-
-
-_PLANS: dict[tuple[str, str], object] = {}
+    return remembered((scenario.robot, scenario.task.to_dict()),
+                      lambda: planner(scenario.task))
 
 
 def controller_factory(scenario: Scenario, plan) -> Callable[[], object] | None:

@@ -40,8 +40,8 @@ def test_a_resumed_directory_reads_only_its_new_part(tmp_path, opened):
     first = read_rows(tmp_path / "c")
     campaign(tmp_path / "c", range(5))  # a round more: resume reads part 0, writes part 1
     assert read_rows(tmp_path / "c").num_rows == 5
-    assert read_rows(tmp_path / "c", columns=["seed"]).column("seed").to_pylist() == [
-        0, 1, 2, 3, 4]
+    assert sorted(read_rows(tmp_path / "c", columns=["seed"]).column("seed").to_pylist()) == [
+        0, 1, 2, 3, 4]  # rows in the order their chunks finished
     assert first.num_rows == 3
     # Each part opened once, whichever columns were asked; the path arrays only on request.
     assert sorted(opened) == ["part-00000.parquet", "part-00001.parquet"]
@@ -52,14 +52,15 @@ def test_a_resumed_directory_reads_only_its_new_part(tmp_path, opened):
 def test_a_part_replaced_under_its_name_is_read_again(tmp_path, opened):
     campaign(tmp_path / "c", range(3))
     part = tmp_path / "c" / "results.parquet" / "part-00000.parquet"
-    assert read_rows(tmp_path / "c", columns=["seed"]).column("seed").to_pylist() == [0, 1, 2]
+    seeds = read_rows(tmp_path / "c", columns=["seed"]).column("seed").to_pylist()
+    assert sorted(seeds) == [0, 1, 2]  # in the order their chunks finished
     # Another file under the same name (a copy put back, an edit): its rows, not the cache's.
     table = pq.read_table(part)
-    seeds = pa.array([10, 11, 12], type=table.schema.field("seed").type)
+    seeds = pa.array([s + 10 for s in seeds], type=table.schema.field("seed").type)
     pq.write_table(table.set_column(table.schema.get_field_index("seed"), "seed", seeds),
                    tmp_path / "new.parquet")
     (tmp_path / "new.parquet").replace(part)
-    assert read_rows(tmp_path / "c", columns=["seed"]).column("seed").to_pylist() == [
+    assert sorted(read_rows(tmp_path / "c", columns=["seed"]).column("seed").to_pylist()) == [
         10, 11, 12]
 
 

@@ -23,6 +23,9 @@ SIGMA = math.sqrt(0.1 * DT**2 * sum(m * m for m in range(51)))
 R = 28.0
 EXACT = math.exp(-R**2 / (2 * SIGMA**2))
 BUDGET = 1500
+# Cross entropy's least budget on lqr-wind (4 gradients of 102 episodes within 30 %): a check
+# that needs only cover P (no verdict straddling) runs on it.
+LEAST = 1360
 
 HEAD = """
 [defaults]
@@ -32,14 +35,14 @@ sim = "analytic"
 """
 
 
-def check(name, threshold, fails=f"final_position_error > {R:g}", extra=""):
+def check(name, threshold, fails=f"final_position_error > {R:g}", extra="", budget=BUDGET):
     return f"""
 [[check]]
 name = "{name}"
 statistic = "probability"
 fails = "{fails}"
 threshold = {threshold!r}
-budget = {BUDGET}
+budget = {budget}
 {extra}
 """
 
@@ -161,7 +164,8 @@ def test_a_requirement_failure_is_the_same_event(tmp_path, executor):
 [[requirement]]
 name = "near_end"
 formula = "always[5.1,5.1] (dist <= {R:g})"
-""" + check("ends near", 10 * EXACT, fails="requirement:near_end"))
+""" + check("ends near", 10 * EXACT, fails="requirement:near_end",
+                                             budget=LEAST))
     (verdict,) = validate(load_suite(path), executor=executor).verdicts
     assert verdict.status == PASS
     assert verdict.ci[0] <= EXACT <= verdict.ci[1]
@@ -217,7 +221,7 @@ def test_defaults_apply_where_the_statistic_uses_them(tmp_path):
     check's; [defaults] budget and method are not a quantile check's."""
     path = tmp_path / "suite.toml"
     path.write_text(HEAD.replace("[defaults]", '[defaults]\nseeds = 10\ncomparator = "<="\n'
-                                 'budget = 1500\nmethod = "subset"')
+                                 f'budget = {BUDGET}\nmethod = "subset"')
                     + check("p", 1e-3) + """
 [[check]]
 name = "m"
@@ -226,7 +230,7 @@ metric = "final_position_error"
 threshold = 20
 """)
     p, m = load_suite(path).checks
-    assert (p.statistic, p.comparator, p.budget, p.method) == ("probability", "<", 1500, "subset")
+    assert (p.statistic, p.comparator, p.budget, p.method) == ("probability", "<", BUDGET, "subset")
     assert (m.seeds, m.comparator, m.budget, m.method) == (10, "<=", None, None)
 
 
@@ -239,14 +243,15 @@ def test_the_command_says_a_bad_probability_check_in_one_line(tmp_path, capsys):
 
 
 def test_a_suite_of_probability_checks_only_runs_no_campaign(tmp_path, executor):
-    """Plain Monte Carlo on 400 episodes: at P = 1.08e-4 most likely no failure, so P is
-    Wilson's upper end at most (9.5e-3 for none), below 0.05; the HTML report still writes."""
+    """Plain Monte Carlo on 150 episodes: at P = 1.08e-4 most likely no failure, so P is
+    Wilson's upper end at most (z^2 / (n + z^2) = 0.025 for none, 0.037 for one), below 0.05;
+    the HTML report still writes."""
     path = tmp_path / "suite.toml"
     path.write_text(HEAD + check("mc", 0.05, extra='method = "mc"').replace(
-        f"budget = {BUDGET}", "budget = 400"))
+        f"budget = {BUDGET}", "budget = 150"))
     report = validate(load_suite(path), executor=executor)
     (verdict,) = report.verdicts
-    assert verdict.status == PASS and report.episodes == 400 == verdict.n
+    assert verdict.status == PASS and report.episodes == 150 == verdict.n
     assert verdict.ci[1] < 0.05 and "plain Monte Carlo" in verdict.estimate["method"]
     from harness.html_report import write_validate_report
 

@@ -166,10 +166,13 @@ def test_a_reader_gone_early_still_gets_every_report_file(suite_path, tmp_path):
     import subprocess
     import sys
 
+    # The pipe is the point, not the statistic: one seed's episode writes the same files.
+    one = tmp_path / "one.toml"
+    one.write_text(SUITE.replace("seeds = 4", "seeds = 1"))
     read, write = os.pipe()
     os.close(read)
     with os.fdopen(write, "w") as stdout:
-        done = subprocess.run([sys.executable, "-m", "harness", "validate", str(suite_path),
+        done = subprocess.run([sys.executable, "-m", "harness", "validate", str(one),
                                "--fixed", "--workers", "1", "--quiet", "--json", "v.json",
                                "--junit", "v.xml"], cwd=tmp_path, stdout=stdout,
                               stderr=subprocess.PIPE, text=True, timeout=300)
@@ -181,7 +184,9 @@ def test_a_reader_gone_early_still_gets_every_report_file(suite_path, tmp_path):
 def test_a_parameter_the_controller_never_reads_is_said(tmp_path, capsys):
     """The weak PD never reads task.Q: every trial scores the same, and tune says the
     parameters may not reach the controller instead of presenting a 'best'."""
-    argv = ["tune", "mpc-wind", "--sim", "analytic", "--controller",
+    # Five steps: the MPC's final error already moves with Q (the warning asks for equal
+    # scores, exactly), and the weak PD's never does, at any length.
+    argv = ["tune", "mpc-wind", "--sim", "analytic", "--set", "steps=5", "--controller",
             "user_controllers:make_weak_pd", "--param", "task.Q[px,py]=log[0.5,5]",
             "--trials", "2", "--seeds", "2", "--verify-seeds", "0", "--workers", "1",
             "--out", str(tmp_path / "out"), "--seed", "0", "--quiet", "--pruner", "none"]

@@ -25,12 +25,12 @@ from harness.parallel import executors, open_executor
 from harness.scenarios import Configuration, configurations, parse_sweep
 
 ROOT = Path(__file__).resolve().parent.parent
-SEEDS = range(60)
+SEEDS = range(40)  # the killed campaign's 40 seeds are its reference rows
 
 
 @pytest.fixture(scope="module")
 def paired(tmp_path_factory):
-    """lqr-wind and mpc-wind on the ideal model, 60 paired seeds, 2 worker processes."""
+    """lqr-wind and mpc-wind on the ideal model, 40 paired seeds, 2 worker processes."""
     configs = configurations(["lqr-wind", "mpc-wind"], sim="analytic")
     directory = tmp_path_factory.mktemp("campaign") / "paired"
     return run_campaign(configs, SEEDS, directory=directory, workers=2)
@@ -51,10 +51,11 @@ def rows_by_key(table, *, keep_timing=False) -> dict:
 def test_mpc_beats_open_loop_on_paired_seeds(paired):
     comparison = paired.summary["paired"][0]
     assert (comparison["a"], comparison["b"]) == ("mpc-wind", "lqr-wind")
-    # Measured on these 60 seeds: median difference -7.75 m, interval [-8.66, -6.99] (~0.8 m
-    # on either side; -7.4 m [-8.0, -6.9] on 200). The margin asks the interval's upper end
-    # below -3 m: the MPC's median advantage would have to shrink by more than half, five
-    # half-widths, to fail this. Wilcoxon's p was 1.6e-11 (the MPC better on every seed).
+    # Measured on these 40 seeds (scipy's bootstrap of the paired differences, on its own):
+    # median difference -7.60 m, interval [-9.26, -6.44] (~1.2 m on either side, the 60 seeds'
+    # ~0.8 m times sqrt(60 / 40); -7.4 m [-8.0, -6.9] on 200). The margin asks the interval's
+    # upper end below -3 m: the MPC's median advantage would have to shrink by more than half,
+    # three half-widths, to fail this. Wilcoxon's p was 1.8e-12 (the MPC better on every seed).
     assert comparison["median_difference_ci"][1] < -3.0
     assert comparison["wilcoxon_p"] < 1e-6 and comparison["a_better_fraction"] > 0.9
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+from controllers.trajectory import planned, remembered
 from harness import robots
 from harness.scenarios import Scenario
 
@@ -34,8 +35,6 @@ def plan(scenario: Scenario):
       TrajectoryError: the task has no plan (the planner's message).
       ValueError: the task does not fit the planner (its message names the key).
     """
-    from controllers.trajectory import planned, remembered
-
     if scenario.robot == robots.DEFAULT:
         return planned(scenario.task)
     planner = robots.get(scenario.robot).planner

@@ -27,6 +27,18 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(20261212)
 
 
+@pytest.fixture(scope="module")
+def no_tune_figures():
+    """`tune` without its PNGs (history, importances: ~0.5 s of CPU a command, Optuna's fANOVA
+    and matplotlib), for a module none of whose tests reads them (pytestmark usefixtures);
+    tests/test_tune.py and test_tune_html.py draw and read them."""
+    from harness.commands import tune as tune_command
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(tune_command, "write_figures", lambda *args, **kwargs: [])
+        yield
+
+
 @pytest.fixture(scope="session", autouse=True)
 def single_threaded_blas():
     """As the CLI runs: BLAS threads only spin on these tiny matrices (see harness.cli)."""

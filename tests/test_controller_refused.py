@@ -3,23 +3,12 @@ in one line naming the spec, the factory, what it returned and what a controller
 same check (harness.experiment's) for run, campaign, falsify, validate (CLI and API) and tune."""
 
 import pytest
+from test_validate_inputs import CHECK as SUITE  # one analytic check
 
 from harness.campaign import schedule
 from harness.cli import main
 from harness.errors import ControllerError
 from harness.validate import load_suite, validate
-
-SUITE = '''
-[[check]]
-name = "lands"
-scenario = "lqr-wind"
-sim = "analytic"
-metric = "final_position_error"
-statistic = "median"
-comparator = "<="
-threshold = 2.0
-seeds = 4
-'''
 
 SAID = ("controller 'user_controllers:make_nothing': make_nothing() returned object, which has "
         "no reset(task) and no act(t, x)")

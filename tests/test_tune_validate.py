@@ -14,17 +14,8 @@ from harness import cli
 from harness.tune.suite import SuiteProblem
 from harness.validate import load_suite
 
-
-@pytest.fixture(scope="module", autouse=True)
-def _no_optuna_figures():
-    """No test here reads the study's PNGs (history, importances: ~0.5 s of CPU a command,
-    Optuna's fANOVA and matplotlib); tests/test_tune.py and test_tune_html.py draw and read
-    them."""
-    from harness.commands import tune as tune_command
-
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setattr(tune_command, "write_figures", lambda *args, **kwargs: [])
-        yield
+# No test here reads the study's PNGs (tests/conftest.py's no_tune_figures).
+pytestmark = pytest.mark.usefixtures("no_tune_figures")
 
 
 SUITE = """

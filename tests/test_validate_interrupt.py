@@ -2,23 +2,14 @@
 DIR and the same command resumes from them; no report was written."""
 
 import pytest
+from test_validate_inputs import CHECK as VALIDATE_CHECK
 
 from harness.cli import main
 from harness.validate import rounds
 from harness.validate import run as validate_run
 
-CHECK = '''
-[[check]]
-name = "lands"
-scenario = "lqr-wind"
-sim = "analytic"
-controller = "open-loop"
-metric = "final_position_error"
-statistic = "median"
-comparator = "<="
-threshold = 2.0
-seeds = 4
-'''
+# test_validate_inputs' one analytic check, on the open loop.
+CHECK = VALIDATE_CHECK.replace('sim = "analytic"', 'sim = "analytic"\ncontroller = "open-loop"')
 
 
 @pytest.fixture(autouse=True)
